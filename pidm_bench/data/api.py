@@ -1,0 +1,109 @@
+"""The data API: a split as arrays, for methods and the runner."""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pidm_bench.data.cache import combined_hash, trajectories, trajectory_hash
+from pidm_bench.data.generate import GeneratorSettings
+from pidm_bench.data.manifest import load_manifest, system_entry
+from pidm_bench.data.normalisation import Normalisation
+from pidm_bench.data.paths import cache_dir, datasets_dir, test_file_name
+from pidm_bench.data.protocols import DEFAULT_PROTOCOL, get_protocol
+from pidm_bench.data.splits import TEST_SPLITS, TRAINING_SPLITS, get_split
+from pidm_bench.data.store import TestSet, read_test_set, sha256_file, write_test_set
+from pidm_bench.errors import UnknownNameError
+from pidm_bench.systems import System, get_system
+
+
+class DataHashWarning(UserWarning):
+    """Regenerated training data differs from the manifest (another numpy or scipy)."""
+
+
+@dataclass
+class TrainingSet:
+    """A training or validation split: clean trajectories and their parameters.
+
+    ``states`` (N, L, D) and ``params`` (N, P) in physical units, ``times`` (L,),
+    ``regimes`` (N,), the normalisation of the system (training-split min/max), and
+    ``data_hash``: the hash of exactly these trajectories, for provenance.
+    """
+
+    system: System
+    split: str
+    states: np.ndarray
+    params: np.ndarray
+    times: np.ndarray
+    regimes: np.ndarray
+    normalisation: Normalisation
+    data_hash: str
+    manifest_hash: str
+
+    def __len__(self) -> int:
+        return len(self.states)
+
+
+def load_training_set(system: str, split: str = "train", n: int | None = None,
+                      workers: int = 2, directory: Path | None = None,
+                      progress: bool = True) -> TrainingSet:
+    """The first ``n`` trajectories (default all) of ``split`` ('train' or 'val'),
+    regenerated from their seeds into the cache and checked against the manifest."""
+    sys_ = get_system(system)
+    if split not in TRAINING_SPLITS:
+        raise UnknownNameError("training split", split, list(TRAINING_SPLITS))
+    entry = system_entry(load_manifest(directory), system)
+    spec = get_split(split)
+    count = spec.size if n is None else min(n, spec.size)
+    indices = list(spec.indices)[:count]
+    trajs = trajectories(system, spec, indices, workers=workers, progress=progress)
+    hashes = [trajectory_hash(t.states, t.params) for t in trajs]
+    expected = combined_hash(entry["splits"][split]["trajectory_hashes"][:count])
+    actual = combined_hash(hashes)
+    if actual != expected:
+        warnings.warn(
+            f"{system} {split}: regenerated data hash {actual[:12]} differs from the "
+            f"manifest's {expected[:12]} (another numpy/scipy?); results record {actual[:12]}",
+            DataHashWarning, stacklevel=2,
+        )
+    return TrainingSet(
+        system=sys_, split=split, states=np.stack([t.states for t in trajs]),
+        params=np.stack([t.params for t in trajs]), times=GeneratorSettings().kept_times,
+        regimes=np.array([t.regime for t in trajs]),
+        normalisation=Normalisation.from_dict(entry["normalisation"]),
+        data_hash=actual, manifest_hash=expected,
+    )
+
+
+def load_test_set(system: str, split: str, protocol: str = DEFAULT_PROTOCOL,
+                  directory: Path | None = None) -> TestSet:
+    """A frozen test split ('id' or 'ood'), its sha256 checked against the manifest.
+
+    A protocol other than the committed one is drawn once from the frozen ground truth
+    and cached, so it too is the same for every method and every run.
+    """
+    get_system(system)
+    if split not in TEST_SPLITS:
+        raise UnknownNameError("test split", split, list(TEST_SPLITS))
+    proto = get_protocol(protocol)
+    directory = directory or datasets_dir()
+    f = system_entry(load_manifest(directory), system)["files"][split]
+    frozen = read_test_set(directory / f["path"], expected_sha256=f["sha256"])
+    if proto.name == f["protocol"]:
+        return frozen
+    path = cache_dir() / "protocols" / test_file_name(system, split, proto.name)
+    if path.is_file():
+        return read_test_set(path)
+    from pidm_bench.data.build import make_test_set
+    from pidm_bench.data.generate import Trajectory
+
+    trajs = [Trajectory(s, p, s[0], r) for s, p, r in
+             zip(frozen.states, frozen.params, frozen.regimes, strict=True)]
+    ts = make_test_set(system, split, trajs, frozen.normalisation, proto)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_test_set(path, ts, {"derived_from": f["path"], "derived_from_sha256": f["sha256"]})
+    ts.sha256 = sha256_file(path)
+    return ts

@@ -1,0 +1,139 @@
+"""Building, verifying and describing the frozen datasets (``pidm-bench datasets ...``)."""
+
+from __future__ import annotations
+
+import platform
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import scipy
+
+from pidm_bench import __version__
+from pidm_bench.data.cache import combined_hash, trajectories, trajectory_hash
+from pidm_bench.data.generate import GeneratorSettings, Trajectory
+from pidm_bench.data.manifest import load_manifest, save_manifest
+from pidm_bench.data.normalisation import Normalisation
+from pidm_bench.data.paths import datasets_dir, test_file_name
+from pidm_bench.data.protocols import DEFAULT_PROTOCOL, Protocol, get_protocol
+from pidm_bench.data.splits import SPLITS, TEST_SPLITS, TRAINING_SPLITS
+from pidm_bench.data.store import TestSet, sha256_file, write_test_set
+from pidm_bench.errors import DatasetError
+from pidm_bench.systems import SYSTEM_NAMES, get_system
+
+
+def _summary(trajs: list[Trajectory]) -> dict:
+    redraws: Counter = Counter()
+    for t in trajs:
+        redraws.update(t.redraws)
+    return {"regimes": dict(Counter(t.regime for t in trajs)), "redraws": dict(redraws)}
+
+
+def make_test_set(system_name: str, split: str, trajs: list[Trajectory],
+                  normalisation: Normalisation, protocol: Protocol) -> TestSet:
+    """Draw and freeze the observations of each test trajectory under ``protocol``."""
+    spec = SPLITS[split]
+    states = np.stack([t.states for t in trajs])
+    seeds = [protocol.observation_seed(spec.seed, i) for i in spec.indices]
+    drawn = [protocol.observe(s, normalisation, seed) for s, seed in zip(states, seeds, strict=True)]
+    return TestSet(
+        system=get_system(system_name), split=split, protocol=protocol.name, states=states,
+        params=np.stack([t.params for t in trajs]),
+        mask=np.stack([d[0] for d in drawn]), y_norm=np.stack([d[1] for d in drawn]),
+        y=np.stack([d[2] for d in drawn]), times=GeneratorSettings().kept_times,
+        regimes=np.array([t.regime for t in trajs]),
+        trajectory_seeds=np.full(len(trajs), spec.seed),
+        trajectory_indices=np.asarray(spec.indices), observation_seeds=np.asarray(seeds),
+        normalisation=normalisation, noise_std_norm=protocol.noise_std,
+    )
+
+
+def build(systems: list[str] | None = None, workers: int = 2, directory: Path | None = None,
+          progress: bool = True) -> dict:
+    """Generate every split of ``systems``, cache the training splits, write the frozen test
+    files of the default protocol and update the manifest. Returns the manifest."""
+    directory = directory or datasets_dir()
+    directory.mkdir(parents=True, exist_ok=True)
+    try:
+        manifest = load_manifest(directory)
+    except DatasetError:
+        manifest = {"systems": {}}
+    protocol = get_protocol(DEFAULT_PROTOCOL)
+    settings = GeneratorSettings()
+    for name in systems or list(SYSTEM_NAMES):
+        get_system(name)
+        start = time.perf_counter()
+        entry: dict = {"splits": {}, "files": {}}
+        by_split = {s: trajectories(name, SPLITS[s], workers=workers, progress=progress)
+                    for s in (*TRAINING_SPLITS, *TEST_SPLITS)}
+        train = by_split["train"]
+        normalisation = Normalisation.fit(np.stack([t.states for t in train]),
+                                          np.stack([t.params for t in train]))
+        entry["normalisation"] = normalisation.to_dict()
+        for split, trajs in by_split.items():
+            hashes = [trajectory_hash(t.states, t.params) for t in trajs]
+            entry["splits"][split] = {
+                "seed": SPLITS[split].seed, "first_index": SPLITS[split].first_index,
+                "size": len(trajs), "hash": combined_hash(hashes), **_summary(trajs),
+            }
+            if split in TRAINING_SPLITS:
+                entry["splits"][split]["trajectory_hashes"] = hashes
+        for split in TEST_SPLITS:
+            ts = make_test_set(name, split, by_split[split], normalisation, protocol)
+            file_name = test_file_name(name, split, protocol.name)
+            write_test_set(directory / file_name, ts, {"suite_version": __version__})
+            entry["files"][split] = {"path": file_name, "protocol": protocol.name,
+                                     "sha256": sha256_file(directory / file_name)}
+        entry["build_seconds"] = round(time.perf_counter() - start, 1)
+        manifest["systems"][name] = entry
+        _stamp(manifest, settings, protocol, workers)
+        save_manifest(manifest, directory)  # after each system, so a long build is usable early
+    return manifest
+
+
+def _stamp(manifest: dict, settings: GeneratorSettings, protocol: Protocol, workers: int) -> None:
+    manifest.update({
+        "suite_version": __version__,
+        "default_protocol": protocol.name,
+        "generator": {"dt": settings.dt, "transient_steps": settings.transient_steps,
+                      "kept_steps": settings.kept_steps, "sample_times": "dt * k exactly",
+                      "splits": {k: {"seed": v.seed, "first_index": v.first_index,
+                                     "size": v.size, "ranges": v.ranges}
+                                 for k, v in SPLITS.items()},
+                      "solvers": {n: vars(get_system(n).solver) for n in SYSTEM_NAMES}},
+        "built_with": {"numpy": np.__version__, "scipy": scipy.__version__,
+                       "python": platform.python_version(), "workers": workers},
+    })
+
+
+def verify(directory: Path | None = None) -> list[str]:
+    """Every problem with the committed files, one line each naming the file and the fix."""
+    directory = directory or datasets_dir()
+    manifest = load_manifest(directory)
+    problems = []
+    for name, entry in manifest["systems"].items():
+        rebuild = f"rebuild with 'pidm-bench datasets build --system {name}'"
+        for f in entry["files"].values():
+            path = directory / f["path"]
+            if not path.is_file():
+                problems.append(f"{f['path']}: missing; {rebuild}")
+            elif sha256_file(path) != f["sha256"]:
+                problems.append(f"{f['path']}: sha256 differs from the manifest (changed bytes); "
+                                f"restore with 'git checkout -- datasets/{f['path']}' or {rebuild}")
+    return problems
+
+
+def info(directory: Path | None = None) -> list[dict]:
+    """One row per system and split: size, regimes, redraws, file and hash."""
+    manifest = load_manifest(directory)
+    rows = []
+    for name, entry in manifest["systems"].items():
+        for split, s in entry["splits"].items():
+            f = entry["files"].get(split, {})
+            rows.append({"system": name, "split": split, "size": s["size"], "seed": s["seed"],
+                         **{r: s["regimes"].get(r, 0) for r in ("chaotic", "periodic", "fixed_point")},
+                         "redraws": sum(s["redraws"].values()),
+                         "file": f.get("path", "(regenerated cache)"),
+                         "hash": (f.get("sha256") or s["hash"])[:12]})
+    return rows

@@ -1,0 +1,172 @@
+"""The one interface every method implements, built-in or plugin.
+
+A method is fitted once per system (``fit``, possibly a no-op) and then reconstructs
+batches of test trials from their observations alone (``reconstruct``). The batch it
+receives carries no ground truth; a method that declares ``oracle`` is also handed the
+true parameters, and is marked as an oracle wherever its results are shown.
+
+Writing a method::
+
+    class MyMethod(Method):
+        name = "my-method"
+        capabilities = Capabilities(estimates_parameters=True)
+        profiles = {"smoke": {...}, "cpu": {...}, "paper": {...}}
+
+        def reconstruct(self, batch):
+            ...
+            return Reconstruction(states=..., params=...)
+
+and register it in the ``pidm_bench.methods`` entry-point group (see examples/).
+"""
+
+from __future__ import annotations
+
+import copy
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from pidm_bench.data.normalisation import Normalisation
+from pidm_bench.systems import System
+
+PROFILES = ("smoke", "cpu", "paper")
+DEFAULT_PROFILE = "cpu"
+
+
+@dataclass(frozen=True)
+class Capabilities:
+    """What a method declares about itself; the conformance check holds it to this.
+
+    * ``estimates_parameters``: returns parameter estimates (scored by MAPE).
+    * ``probabilistic``: returns samples beside the point estimate.
+    * ``oracle``: needs the true parameters (handed over in ``ObservationBatch.true_params``).
+    * ``needs_torch``: imports torch (listing the method never does).
+    * ``trainable``: ``fit`` learns something worth caching (``save``/``load`` implemented).
+    """
+
+    estimates_parameters: bool = False
+    probabilistic: bool = False
+    oracle: bool = False
+    needs_torch: bool = False
+    trainable: bool = False
+
+    def labels(self) -> list[str]:
+        return [k.replace("_", "-") for k, v in vars(self).items() if v]
+
+
+@dataclass
+class ObservationBatch:
+    """What a method sees of B test trials: observations, never the true trajectory.
+
+    ``mask`` (B, L) marks the observed time indices; ``y`` (B, L, D) holds the noisy
+    observations in physical units and ``y_norm`` the same in normalised units (NaN where
+    unobserved); ``noise_std`` (D,) is the observation noise std in physical units and
+    ``noise_std_norm`` in normalised units; ``times`` (L,) are the sample times (spacing
+    ``dt``). ``seeds`` (B,) are per-trial seeds for the method's own randomness, so a
+    trial's result does not depend on which other trials share its batch.
+    ``true_params`` (B, P) is set only for methods that declare ``oracle``.
+    """
+
+    system: System
+    times: np.ndarray
+    mask: np.ndarray
+    y: np.ndarray
+    y_norm: np.ndarray
+    noise_std: np.ndarray
+    noise_std_norm: float
+    normalisation: Normalisation
+    seeds: np.ndarray
+    true_params: np.ndarray | None = None
+
+    @property
+    def dt(self) -> float:
+        return float(self.times[1] - self.times[0])
+
+    def __len__(self) -> int:
+        return len(self.mask)
+
+
+@dataclass
+class Reconstruction:
+    """What a method returns for a batch.
+
+    ``states`` (B, L, D) in physical units; ``params`` (B, P) for methods that estimate
+    parameters; ``samples`` (B, S, L, D) for probabilistic methods; ``diagnostics`` one
+    dict per trial of method-specific counts (fallbacks, reset members ...), recorded with
+    the trial's result.
+    """
+
+    states: np.ndarray
+    params: np.ndarray | None = None
+    samples: np.ndarray | None = None
+    diagnostics: list[dict[str, Any]] | None = None
+
+
+@dataclass
+class TrainingData:
+    """Lazy access to a system's training and validation splits for ``fit``.
+
+    ``load(split, n)`` returns the first ``n`` trajectories of 'train' or 'val' as a
+    ``pidm_bench.data.TrainingSet``; what was loaded is remembered for provenance.
+    """
+
+    system: System
+    normalisation: Normalisation
+    loader: Callable[[str, int | None], Any]
+    loaded: dict[str, str] = field(default_factory=dict)
+
+    def load(self, split: str = "train", n: int | None = None) -> Any:
+        data = self.loader(split, n)
+        self.loaded[f"{split}[:{len(data)}]"] = data.data_hash
+        return data
+
+
+class Method(ABC):
+    """Base class of every method. Subclasses set the class attributes and ``reconstruct``.
+
+    ``profiles`` maps each profile ('smoke', 'cpu', 'paper') to the default
+    configuration; a configuration may hold a ``per_system`` table whose entry for the
+    system being run overrides the shared values (e.g. EnKF sub-steps on the stiff system).
+    """
+
+    name: ClassVar[str] = ""
+    version: ClassVar[str] = "1"
+    capabilities: ClassVar[Capabilities] = Capabilities()
+    profiles: ClassVar[dict[str, dict[str, Any]]] = {p: {} for p in PROFILES}
+
+    def __init__(self, system: System, config: dict[str, Any] | None = None,
+                 device: str = "cpu") -> None:
+        self.system = system
+        self.config = dict(config) if config is not None else self.default_config("cpu", system)
+        self.device = device
+
+    @classmethod
+    def default_config(cls, profile: str, system: System | None = None) -> dict[str, Any]:
+        """The configuration of ``profile`` with the system's ``per_system`` overrides applied."""
+        from pidm_bench.errors import UnknownNameError
+
+        if profile not in cls.profiles:
+            raise UnknownNameError("profile", profile, list(cls.profiles))
+        config = copy.deepcopy(cls.profiles[profile])
+        overrides = config.pop("per_system", {})
+        if system is not None:
+            config.update(overrides.get(system.name, {}))
+        return config
+
+    def fit(self, data: TrainingData) -> dict[str, Any]:
+        """Learn from the training split; returns a dict of training facts (epochs, losses)."""
+        return {}
+
+    def save(self, directory: Path) -> None:
+        """Write what ``fit`` learned into ``directory`` (trainable methods)."""
+
+    def load(self, directory: Path) -> None:
+        """Restore what ``save`` wrote (trainable methods)."""
+
+    @abstractmethod
+    def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
+        """Reconstruct every trial of ``batch`` from its observations."""
