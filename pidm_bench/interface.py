@@ -157,6 +157,12 @@ class Method(ABC):
             config.update(overrides.get(system.name, {}))
         return config
 
+    def fit_identity(self) -> dict[str, Any]:
+        """What determines the fitted state: the runner caches trained models under a hash
+        of this plus the training data hash. Methods whose variants share one trained model
+        (PIDM-DP and its ablations) return only the training part of the configuration."""
+        return {"method": self.name, "version": self.version, "config": self.config}
+
     def fit(self, data: TrainingData) -> dict[str, Any]:
         """Learn from the training split; returns a dict of training facts (epochs, losses)."""
         return {}
