@@ -26,8 +26,7 @@ def stack_last(components: list[Any]) -> Any:
 
         ref = next(c for c in components if is_torch(c))
         tensors = [
-            c if is_torch(c) else torch.as_tensor(c, dtype=ref.dtype, device=ref.device)
-            for c in components
+            c if is_torch(c) else torch.as_tensor(c, dtype=ref.dtype, device=ref.device) for c in components
         ]
         return torch.stack(torch.broadcast_tensors(*tensors), dim=-1)
     return np.stack(np.broadcast_arrays(*components), axis=-1)

@@ -43,6 +43,5 @@ def make_training_data(system: str, workers: int = 2, progress: bool = True) -> 
     return TrainingData(
         system=get_system(system),
         normalisation=Normalisation.from_dict(entry["normalisation"]),
-        loader=lambda split, n: load_training_set(system, split, n, workers=workers,
-                                                  progress=progress),
+        loader=lambda split, n: load_training_set(system, split, n, workers=workers, progress=progress),
     )

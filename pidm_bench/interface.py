@@ -138,8 +138,7 @@ class Method(ABC):
     capabilities: ClassVar[Capabilities] = Capabilities()
     profiles: ClassVar[dict[str, dict[str, Any]]] = {p: {} for p in PROFILES}
 
-    def __init__(self, system: System, config: dict[str, Any] | None = None,
-                 device: str = "cpu") -> None:
+    def __init__(self, system: System, config: dict[str, Any] | None = None, device: str = "cpu") -> None:
         self.system = system
         self.config = dict(config) if config is not None else self.default_config("cpu", system)
         self.device = device

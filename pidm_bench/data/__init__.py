@@ -6,6 +6,12 @@ from pidm_bench.data.protocols import DEFAULT_PROTOCOL, Protocol, get_protocol
 from pidm_bench.data.store import TestSet
 
 __all__ = [
-    "DEFAULT_PROTOCOL", "Normalisation", "Protocol", "TestSet", "TrainingSet",
-    "get_protocol", "load_test_set", "load_training_set",
+    "DEFAULT_PROTOCOL",
+    "Normalisation",
+    "Protocol",
+    "TestSet",
+    "TrainingSet",
+    "get_protocol",
+    "load_test_set",
+    "load_training_set",
 ]

@@ -47,9 +47,14 @@ class TrainingSet:
         return len(self.states)
 
 
-def load_training_set(system: str, split: str = "train", n: int | None = None,
-                      workers: int = 2, directory: Path | None = None,
-                      progress: bool = True) -> TrainingSet:
+def load_training_set(
+    system: str,
+    split: str = "train",
+    n: int | None = None,
+    workers: int = 2,
+    directory: Path | None = None,
+    progress: bool = True,
+) -> TrainingSet:
     """The first ``n`` trajectories (default all) of ``split`` ('train' or 'val'),
     regenerated from their seeds into the cache and checked against the manifest."""
     sys_ = get_system(system)
@@ -67,19 +72,25 @@ def load_training_set(system: str, split: str = "train", n: int | None = None,
         warnings.warn(
             f"{system} {split}: regenerated data hash {actual[:12]} differs from the "
             f"manifest's {expected[:12]} (another numpy/scipy?); results record {actual[:12]}",
-            DataHashWarning, stacklevel=2,
+            DataHashWarning,
+            stacklevel=2,
         )
     return TrainingSet(
-        system=sys_, split=split, states=np.stack([t.states for t in trajs]),
-        params=np.stack([t.params for t in trajs]), times=GeneratorSettings().kept_times,
+        system=sys_,
+        split=split,
+        states=np.stack([t.states for t in trajs]),
+        params=np.stack([t.params for t in trajs]),
+        times=GeneratorSettings().kept_times,
         regimes=np.array([t.regime for t in trajs]),
         normalisation=Normalisation.from_dict(entry["normalisation"]),
-        data_hash=actual, manifest_hash=expected,
+        data_hash=actual,
+        manifest_hash=expected,
     )
 
 
-def load_test_set(system: str, split: str, protocol: str = DEFAULT_PROTOCOL,
-                  directory: Path | None = None) -> TestSet:
+def load_test_set(
+    system: str, split: str, protocol: str = DEFAULT_PROTOCOL, directory: Path | None = None
+) -> TestSet:
     """A frozen test split ('id' or 'ood'), its sha256 checked against the manifest.
 
     A protocol other than the committed one is drawn once from the frozen ground truth
@@ -100,8 +111,10 @@ def load_test_set(system: str, split: str, protocol: str = DEFAULT_PROTOCOL,
     from pidm_bench.data.build import make_test_set
     from pidm_bench.data.generate import Trajectory
 
-    trajs = [Trajectory(s, p, s[0], r) for s, p, r in
-             zip(frozen.states, frozen.params, frozen.regimes, strict=True)]
+    trajs = [
+        Trajectory(s, p, s[0], r)
+        for s, p, r in zip(frozen.states, frozen.params, frozen.regimes, strict=True)
+    ]
     ts = make_test_set(system, split, trajs, frozen.normalisation, proto)
     path.parent.mkdir(parents=True, exist_ok=True)
     write_test_set(path, ts, {"derived_from": f["path"], "derived_from_sha256": f["sha256"]})

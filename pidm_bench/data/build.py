@@ -30,27 +30,36 @@ def _summary(trajs: list[Trajectory]) -> dict:
     return {"regimes": dict(Counter(t.regime for t in trajs)), "redraws": dict(redraws)}
 
 
-def make_test_set(system_name: str, split: str, trajs: list[Trajectory],
-                  normalisation: Normalisation, protocol: Protocol) -> TestSet:
+def make_test_set(
+    system_name: str, split: str, trajs: list[Trajectory], normalisation: Normalisation, protocol: Protocol
+) -> TestSet:
     """Draw and freeze the observations of each test trajectory under ``protocol``."""
     spec = SPLITS[split]
     states = np.stack([t.states for t in trajs])
     seeds = [protocol.observation_seed(spec.seed, i) for i in spec.indices]
     drawn = [protocol.observe(s, normalisation, seed) for s, seed in zip(states, seeds, strict=True)]
     return TestSet(
-        system=get_system(system_name), split=split, protocol=protocol.name, states=states,
+        system=get_system(system_name),
+        split=split,
+        protocol=protocol.name,
+        states=states,
         params=np.stack([t.params for t in trajs]),
-        mask=np.stack([d[0] for d in drawn]), y_norm=np.stack([d[1] for d in drawn]),
-        y=np.stack([d[2] for d in drawn]), times=GeneratorSettings().kept_times,
+        mask=np.stack([d[0] for d in drawn]),
+        y_norm=np.stack([d[1] for d in drawn]),
+        y=np.stack([d[2] for d in drawn]),
+        times=GeneratorSettings().kept_times,
         regimes=np.array([t.regime for t in trajs]),
         trajectory_seeds=np.full(len(trajs), spec.seed),
-        trajectory_indices=np.asarray(spec.indices), observation_seeds=np.asarray(seeds),
-        normalisation=normalisation, noise_std_norm=protocol.noise_std,
+        trajectory_indices=np.asarray(spec.indices),
+        observation_seeds=np.asarray(seeds),
+        normalisation=normalisation,
+        noise_std_norm=protocol.noise_std,
     )
 
 
-def build(systems: list[str] | None = None, workers: int = 2, directory: Path | None = None,
-          progress: bool = True) -> dict:
+def build(
+    systems: list[str] | None = None, workers: int = 2, directory: Path | None = None, progress: bool = True
+) -> dict:
     """Generate every split of ``systems``, cache the training splits, write the frozen test
     files of the default protocol and update the manifest. Returns the manifest."""
     directory = directory or datasets_dir()
@@ -65,17 +74,23 @@ def build(systems: list[str] | None = None, workers: int = 2, directory: Path | 
         get_system(name)
         start = time.perf_counter()
         entry: dict = {"splits": {}, "files": {}}
-        by_split = {s: trajectories(name, SPLITS[s], workers=workers, progress=progress)
-                    for s in (*TRAINING_SPLITS, *TEST_SPLITS)}
+        by_split = {
+            s: trajectories(name, SPLITS[s], workers=workers, progress=progress)
+            for s in (*TRAINING_SPLITS, *TEST_SPLITS)
+        }
         train = by_split["train"]
-        normalisation = Normalisation.fit(np.stack([t.states for t in train]),
-                                          np.stack([t.params for t in train]))
+        normalisation = Normalisation.fit(
+            np.stack([t.states for t in train]), np.stack([t.params for t in train])
+        )
         entry["normalisation"] = normalisation.to_dict()
         for split, trajs in by_split.items():
             hashes = [trajectory_hash(t.states, t.params) for t in trajs]
             entry["splits"][split] = {
-                "seed": SPLITS[split].seed, "first_index": SPLITS[split].first_index,
-                "size": len(trajs), "hash": combined_hash(hashes), **_summary(trajs),
+                "seed": SPLITS[split].seed,
+                "first_index": SPLITS[split].first_index,
+                "size": len(trajs),
+                "hash": combined_hash(hashes),
+                **_summary(trajs),
             }
             if split in TRAINING_SPLITS:
                 entry["splits"][split]["trajectory_hashes"] = hashes
@@ -83,8 +98,11 @@ def build(systems: list[str] | None = None, workers: int = 2, directory: Path | 
             ts = make_test_set(name, split, by_split[split], normalisation, protocol)
             file_name = test_file_name(name, split, protocol.name)
             write_test_set(directory / file_name, ts, {"suite_version": __version__})
-            entry["files"][split] = {"path": file_name, "protocol": protocol.name,
-                                     "sha256": sha256_file(directory / file_name)}
+            entry["files"][split] = {
+                "path": file_name,
+                "protocol": protocol.name,
+                "sha256": sha256_file(directory / file_name),
+            }
         entry["build_seconds"] = round(time.perf_counter() - start, 1)
         manifest["systems"][name] = entry
         _stamp(manifest, settings, protocol, workers)
@@ -93,18 +111,29 @@ def build(systems: list[str] | None = None, workers: int = 2, directory: Path | 
 
 
 def _stamp(manifest: dict, settings: GeneratorSettings, protocol: Protocol, workers: int) -> None:
-    manifest.update({
-        "suite_version": __version__,
-        "default_protocol": protocol.name,
-        "generator": {"dt": settings.dt, "transient_steps": settings.transient_steps,
-                      "kept_steps": settings.kept_steps, "sample_times": "dt * k exactly",
-                      "splits": {k: {"seed": v.seed, "first_index": v.first_index,
-                                     "size": v.size, "ranges": v.ranges}
-                                 for k, v in SPLITS.items()},
-                      "solvers": {n: vars(get_system(n).solver) for n in SYSTEM_NAMES}},
-        "built_with": {"numpy": np.__version__, "scipy": scipy.__version__,
-                       "python": platform.python_version(), "workers": workers},
-    })
+    manifest.update(
+        {
+            "suite_version": __version__,
+            "default_protocol": protocol.name,
+            "generator": {
+                "dt": settings.dt,
+                "transient_steps": settings.transient_steps,
+                "kept_steps": settings.kept_steps,
+                "sample_times": "dt * k exactly",
+                "splits": {
+                    k: {"seed": v.seed, "first_index": v.first_index, "size": v.size, "ranges": v.ranges}
+                    for k, v in SPLITS.items()
+                },
+                "solvers": {n: vars(get_system(n).solver) for n in SYSTEM_NAMES},
+            },
+            "built_with": {
+                "numpy": np.__version__,
+                "scipy": scipy.__version__,
+                "python": platform.python_version(),
+                "workers": workers,
+            },
+        }
+    )
 
 
 def verify(directory: Path | None = None) -> list[str]:
@@ -119,8 +148,10 @@ def verify(directory: Path | None = None) -> list[str]:
             if not path.is_file():
                 problems.append(f"{f['path']}: missing; {rebuild}")
             elif sha256_file(path) != f["sha256"]:
-                problems.append(f"{f['path']}: sha256 differs from the manifest (changed bytes); "
-                                f"restore with 'git checkout -- datasets/{f['path']}' or {rebuild}")
+                problems.append(
+                    f"{f['path']}: sha256 differs from the manifest (changed bytes); "
+                    f"restore with 'git checkout -- datasets/{f['path']}' or {rebuild}"
+                )
     return problems
 
 
@@ -131,9 +162,16 @@ def info(directory: Path | None = None) -> list[dict]:
     for name, entry in manifest["systems"].items():
         for split, s in entry["splits"].items():
             f = entry["files"].get(split, {})
-            rows.append({"system": name, "split": split, "size": s["size"], "seed": s["seed"],
-                         **{r: s["regimes"].get(r, 0) for r in ("chaotic", "periodic", "fixed_point")},
-                         "redraws": sum(s["redraws"].values()),
-                         "file": f.get("path", "(regenerated cache)"),
-                         "hash": (f.get("sha256") or s["hash"])[:12]})
+            rows.append(
+                {
+                    "system": name,
+                    "split": split,
+                    "size": s["size"],
+                    "seed": s["seed"],
+                    **{r: s["regimes"].get(r, 0) for r in ("chaotic", "periodic", "fixed_point")},
+                    "redraws": sum(s["redraws"].values()),
+                    "file": f.get("path", "(regenerated cache)"),
+                    "hash": (f.get("sha256") or s["hash"])[:12],
+                }
+            )
     return rows

@@ -38,9 +38,11 @@ def _load(path: Path) -> Trajectory | None:
     try:
         with np.load(path, allow_pickle=False) as f:
             return Trajectory(
-                f["states"], f["params"], f["initial_state"], str(f["regime"]),
-                Counter(dict(zip(f["redraw_reasons"].tolist(), f["redraw_counts"].tolist(),
-                                 strict=True))),
+                f["states"],
+                f["params"],
+                f["initial_state"],
+                str(f["regime"]),
+                Counter(dict(zip(f["redraw_reasons"].tolist(), f["redraw_counts"].tolist(), strict=True))),
             )
     except (OSError, KeyError, ValueError):
         return None  # a missing or damaged cache entry is simply regenerated
@@ -50,8 +52,12 @@ def _save(path: Path, traj: Trajectory) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp.npz")
     np.savez(
-        tmp, states=traj.states, params=traj.params, initial_state=traj.initial_state,
-        regime=np.asarray(traj.regime), redraw_reasons=np.asarray(list(traj.redraws), dtype=str),
+        tmp,
+        states=traj.states,
+        params=traj.params,
+        initial_state=traj.initial_state,
+        regime=np.asarray(traj.regime),
+        redraw_reasons=np.asarray(list(traj.redraws), dtype=str),
         redraw_counts=np.asarray(list(traj.redraws.values()), dtype=np.int64),
     )
     tmp.replace(path)  # atomic, so an interrupted build never leaves half a file
@@ -77,8 +83,9 @@ def trajectories(
     missing = [i for i, t in found.items() if t is None]
     if missing:
         tasks = [(system, split.ranges, split.seed, i) for i in missing]
-        bar = tqdm(total=len(tasks), desc=f"{system} {split.name}", disable=not progress,
-                   unit="traj", leave=False)
+        bar = tqdm(
+            total=len(tasks), desc=f"{system} {split.name}", disable=not progress, unit="traj", leave=False
+        )
         if workers > 1 and len(tasks) > 1:
             with ProcessPoolExecutor(workers) as pool:
                 results = pool.map(_generate, tasks, chunksize=4)

@@ -81,23 +81,32 @@ def write_test_set(path: Path, ts: TestSet, extra_metadata: dict) -> None:
     for j, name in enumerate(ts.system.param_names):
         columns["param_" + name] = np.repeat(ts.params[:, j], length)
     columns["regime"] = pa.array(np.repeat(ts.regimes, length)).dictionary_encode()
-    for key, values in (("trajectory_seed", ts.trajectory_seeds),
-                        ("trajectory_index", ts.trajectory_indices),
-                        ("observation_seed", ts.observation_seeds)):
+    for key, values in (
+        ("trajectory_seed", ts.trajectory_seeds),
+        ("trajectory_index", ts.trajectory_indices),
+        ("observation_seed", ts.observation_seeds),
+    ):
         columns[key] = np.repeat(np.asarray(values, dtype=np.int64), length)
     table = pa.table(columns)
     metadata = {
-        "system": ts.system.name, "split": ts.split, "protocol": ts.protocol,
+        "system": ts.system.name,
+        "split": ts.split,
+        "protocol": ts.protocol,
         "noise_std_normalised": ts.noise_std_norm,
         "normalisation": ts.normalisation.to_dict(),
-        "state_names": list(ts.system.state_names), "param_names": list(ts.system.param_names),
+        "state_names": list(ts.system.state_names),
+        "param_names": list(ts.system.param_names),
         **extra_metadata,
     }
     table = table.replace_schema_metadata({METADATA_KEY: json.dumps(metadata).encode()})
     float_columns = [f.name for f in table.schema if pa.types.is_floating(f.type)]
     pq.write_table(
-        table, path, compression="zstd", compression_level=19,
-        use_dictionary=["regime"], column_encoding={c: "BYTE_STREAM_SPLIT" for c in float_columns},
+        table,
+        path,
+        compression="zstd",
+        compression_level=19,
+        use_dictionary=["regime"],
+        column_encoding={c: "BYTE_STREAM_SPLIT" for c in float_columns},
     )
 
 
@@ -134,7 +143,9 @@ def read_test_set(path: Path, expected_sha256: str | None = None) -> TestSet:
 
     names = system.state_names
     return TestSet(
-        system=system, split=meta["split"], protocol=meta["protocol"],
+        system=system,
+        split=meta["split"],
+        protocol=meta["protocol"],
         states=np.stack([grid(c) for c in names], axis=-1),
         params=np.stack([per_trial("param_" + p).astype(float) for p in system.param_names], -1),
         mask=df["observed"].to_numpy(dtype=bool).reshape(n, length),

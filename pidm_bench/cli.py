@@ -1,0 +1,266 @@
+"""The ``pidm-bench`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from tabulate import tabulate
+
+from pidm_bench.data.protocols import DEFAULT_PROTOCOL
+from pidm_bench.data.splits import TEST_SPLITS
+from pidm_bench.errors import BenchError
+from pidm_bench.interface import DEFAULT_PROFILE, PROFILES
+from pidm_bench.results import DEFAULT_RESULTS
+from pidm_bench.systems import SYSTEM_NAMES, get_system
+
+
+def _systems(value: str) -> list[str]:
+    names = list(SYSTEM_NAMES) if value == "all" else value.split(",")
+    for name in names:
+        get_system(name)
+    return names
+
+
+def _splits(value: str) -> list[str]:
+    names = list(TEST_SPLITS) if value == "all" else value.split(",")
+    for name in names:
+        if name not in TEST_SPLITS:
+            raise BenchError(f"unknown split {name!r}; valid splits: id, ood, all")
+    return names
+
+
+def _overrides(pairs: list[str]) -> dict:
+    out = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep:
+            raise BenchError(f"--set takes KEY=VALUE, got {pair!r}; e.g. --set lambda_base=0.5")
+        try:
+            out[key] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key] = value
+    return out
+
+
+def cmd_datasets(args: argparse.Namespace) -> int:
+    from pidm_bench.data import build
+
+    if args.action == "build":
+        systems = _systems(args.system)
+        build.build(systems, workers=args.workers)
+        print(f"built {', '.join(systems)}; manifest updated")
+    elif args.action == "verify":
+        problems = build.verify()
+        for line in problems:
+            print(line)
+        if problems:
+            return 1
+        print("all dataset files match the manifest")
+    else:
+        print(tabulate(build.info(), headers="keys", tablefmt="github"))
+    return 0
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    from pidm_bench.registry import PluginError, registry
+
+    rows = []
+    for name, entry in registry().items():
+        try:
+            caps = ", ".join(entry.load().capabilities.labels()) or "-"
+        except PluginError as exc:
+            caps = f"does not import ({str(exc).split(': ', 1)[-1][:70]})"
+        rows.append(
+            {
+                "method": name,
+                "capabilities": caps,
+                "source": entry.distribution,
+                "version": entry.version,
+                "target": entry.target,
+            }
+        )
+    print(tabulate(rows, headers="keys", tablefmt="github"))
+    return 0
+
+
+def _spec(args: argparse.Namespace, **extra):
+    from pidm_bench.registry import get_entry
+    from pidm_bench.runner import RunSpec
+
+    get_entry(args.method)
+    return RunSpec(
+        method=args.method,
+        systems=_systems(args.system),
+        splits=_splits(args.split),
+        trials=args.trials,
+        profile=args.profile,
+        device=args.device,
+        results_dir=Path(args.results),
+        protocol=args.protocol,
+        overrides=_overrides(args.set),
+        batch_size=args.batch_size,
+        progress=not args.quiet,
+        **extra,
+    )
+
+
+def _executor(args: argparse.Namespace):
+    if args.executor == "dask":
+        try:
+            from distributed import Client
+        except ImportError:
+            raise BenchError(
+                "--executor dask needs dask.distributed: pip install 'pidm-bench[dask]'"
+            ) from None
+        if not args.scheduler:
+            raise BenchError("--executor dask needs --scheduler ADDRESS (e.g. tcp://host:8786)")
+        return Client(args.scheduler).get_executor()
+    return None
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from pidm_bench.runner import run
+
+    spec = _spec(args)
+    counts = run(spec, executor=_executor(args), workers=args.workers)
+    rows = [{"system": s, **c} for s, c in counts.items()]
+    print(tabulate(rows, headers="keys", tablefmt="github"))
+    print(f"results in {Path(args.results) / args.profile / spec.name}")
+    return 0
+
+
+def cmd_ablation(args: argparse.Namespace) -> int:
+    from pidm_bench.render.ablation import ablation_label, render_ablation
+    from pidm_bench.runner import run
+
+    lambdas = [float(v) for v in args.lambdas.split(",")]
+    results = Path(args.results) / "ablation"
+    for lam in lambdas:
+        args.set = [*args.set, f"lambda_base={lam}"]
+        spec = _spec(args, label=ablation_label(args.method, lam))
+        spec.results_dir = results
+        run(spec, workers=args.workers)
+        args.set = args.set[:-1]
+    print(render_ablation(results, args.profile, args.method, lambdas, Path(args.out)))
+    return 0
+
+
+def cmd_leaderboard(args: argparse.Namespace) -> int:
+    from pidm_bench.render.leaderboard import write_leaderboard
+
+    paths = write_leaderboard(Path(args.results), args.profile, Path(args.out), args.reference)
+    print("\n".join(str(p) for p in paths))
+    return 0
+
+
+def cmd_tables(args: argparse.Namespace) -> int:
+    from pidm_bench.render.tables import write_tables
+
+    paths = write_tables(Path(args.results), args.profile, Path(args.out))
+    print("\n".join(str(p) for p in paths))
+    return 0
+
+
+def cmd_compare_paper(args: argparse.Namespace) -> int:
+    from pidm_bench.render.reproduction import write_reproduction
+
+    paths = write_reproduction(Path(args.results), args.profile, Path(args.out))
+    print("\n".join(str(p) for p in paths))
+    return 0
+
+
+def cmd_check_plugin(args: argparse.Namespace) -> int:
+    from pidm_bench.conformance import check_plugin
+
+    problems, notes = check_plugin(args.method, args.system, args.profile)
+    for line in notes:
+        print(f"ok   {line}")
+    for line in problems:
+        print(f"FAIL {line}")
+    print(f"{args.method}: {'conforms' if not problems else f'{len(problems)} problem(s)'}")
+    return 1 if problems else 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="pidm-bench", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("datasets", help="build, verify or describe the frozen datasets")
+    p.add_argument("action", choices=["build", "verify", "info"])
+    p.add_argument("--system", default="all", help="a system, a comma list, or all")
+    p.add_argument("--workers", type=int, default=2, help="processes for generation")
+    p.set_defaults(func=cmd_datasets)
+
+    p = sub.add_parser("list", help="registered methods (method modules load torch lazily, so this does not)")
+    p.set_defaults(func=cmd_list)
+
+    def run_options(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--method", required=True)
+        p.add_argument("--system", default="all")
+        p.add_argument("--split", default="all", help="id, ood or all")
+        p.add_argument("--trials", type=int, default=None, help="first N trials (default all 30)")
+        p.add_argument("--profile", default=DEFAULT_PROFILE, choices=PROFILES)
+        p.add_argument("--device", default="cpu", help="cpu or cuda[:N]")
+        p.add_argument("--results", default=str(DEFAULT_RESULTS))
+        p.add_argument("--protocol", default=DEFAULT_PROTOCOL)
+        p.add_argument(
+            "--set",
+            action="append",
+            default=[],
+            metavar="KEY=VALUE",
+            help="override a configuration value (JSON value)",
+        )
+        p.add_argument("--batch-size", type=int, default=None)
+        p.add_argument("--workers", type=int, default=1, help="systems run in parallel processes")
+        p.add_argument("--executor", choices=["processes", "dask"], default="processes")
+        p.add_argument("--scheduler", default=None, help="Dask scheduler address")
+        p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+    p = sub.add_parser("run", help="run a method on the frozen trials")
+    run_options(p)
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("ablation", help="the lambda_base sweep (N = 5 ID trials, as the paper)")
+    run_options(p)
+    p.add_argument("--lambdas", default="0,0.5,1,2,5")
+    p.add_argument("--out", default="leaderboard")
+    p.set_defaults(func=cmd_ablation, split="id", trials=5)
+
+    for name, func, helptext in (
+        ("leaderboard", cmd_leaderboard, "every method on every condition"),
+        ("tables", cmd_tables, "the paper's tables from our results"),
+        ("compare-paper", cmd_compare_paper, "the paper's numbers beside ours"),
+    ):
+        p = sub.add_parser(name, help=helptext)
+        p.add_argument("--results", default=str(DEFAULT_RESULTS))
+        p.add_argument("--profile", default=DEFAULT_PROFILE, choices=PROFILES)
+        p.add_argument("--out", default="leaderboard")
+        if name == "leaderboard":
+            p.add_argument("--reference", default="pidm-dp", help="method the Wilcoxon tests compare against")
+        p.set_defaults(func=func)
+
+    p = sub.add_parser("check-plugin", help="conformance check of a method")
+    p.add_argument("method")
+    p.add_argument("--system", default="lorenz63")
+    p.add_argument("--profile", default="smoke", choices=PROFILES)
+    p.set_defaults(func=cmd_check_plugin)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except BenchError as exc:
+        print(f"pidm-bench: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("pidm-bench: interrupted; finished trials are saved, rerun to resume", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

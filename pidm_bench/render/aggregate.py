@@ -1,0 +1,74 @@
+"""From per-trial records to per-condition statistics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from pidm_bench.results import records_frame
+from pidm_bench.statistics import summarise, wilcoxon_paired
+
+SCORE = "m.rmse_paper"  # the paper's rule: NaN -> 999, clipped to 1e6
+
+
+def latest(frame: pd.DataFrame) -> pd.DataFrame:
+    """One row per method, condition and trial: the most recent configuration's record."""
+    if frame.empty:
+        return frame
+    return frame.drop_duplicates(["method", "system", "split", "protocol", "trial"], keep="last")
+
+
+def condition_stats(records: list[dict], reference: str | None = None) -> pd.DataFrame:
+    """One row per method, system and split: RMSE summary (paper scoring), divergences,
+    failures, Lyapunov and MAPE means, rank in the condition, and the paired Wilcoxon
+    p-value against ``reference`` on the trials both have."""
+    frame = latest(records_frame(records))
+    if frame.empty:
+        return pd.DataFrame()
+    rows = []
+    for (method, system, split), g in frame.groupby(["method", "system", "split"], sort=False):
+        scored = g[g["status"] != "failed"]
+        s = summarise(scored[SCORE].to_numpy(dtype=float)) if len(scored) else summarise(np.array([]))
+        row = {
+            "method": method,
+            "system": system,
+            "split": split,
+            "n": int(len(g)),
+            "diverged": int((g["status"] == "diverged").sum()),
+            "failed": int((g["status"] == "failed").sum()),
+            "oracle": bool(g["oracle"].fillna(False).any()),
+            **{f"rmse_{k}": v for k, v in s.as_dict().items() if k != "n"},
+            "mle_reconstruction": _nanmean(scored, "m.mle_reconstruction"),
+            "mle_truth": _nanmean(scored, "m.mle_truth"),
+            "nrmse": _nanmean(scored, "m.nrmse"),
+            "rmse_unobserved": _nanmean(scored, "m.rmse_unobserved"),
+            "reconstruct_seconds": _nanmean(g, "t.reconstruct_seconds"),
+            "fit_seconds": _nanmean(g, "t.fit_seconds"),
+            "errors": "; ".join(sorted(set(g["error"].dropna().astype(str))))[:300],
+        }
+        for col in [c for c in g.columns if c.startswith("m.mape.") or c.startswith("m.mape_midpoint.")]:
+            row[col[2:]] = _nanmean(scored, col)
+        rows.append(row)
+    stats = pd.DataFrame(rows)
+    stats["rank"] = stats.groupby(["system", "split"])["rmse_mean"].rank(method="min")
+    if reference is not None:
+        stats["p_vs_reference"] = [
+            _paired_p(frame, r.method, reference, r.system, r.split) for r in stats.itertuples()
+        ]
+    return stats
+
+
+def _nanmean(frame: pd.DataFrame, column: str) -> float:
+    if column not in frame or frame[column].isna().all():
+        return float("nan")
+    return float(np.nanmean(frame[column].to_numpy(dtype=float)))
+
+
+def _paired_p(frame: pd.DataFrame, method: str, reference: str, system: str, split: str) -> float:
+    if method == reference:
+        return float("nan")
+    cond = frame[(frame["system"] == system) & (frame["split"] == split) & (frame["status"] != "failed")]
+    a = cond[cond["method"] == method].set_index("trial")[SCORE]
+    b = cond[cond["method"] == reference].set_index("trial")[SCORE]
+    common = a.index.intersection(b.index)
+    return wilcoxon_paired(a.loc[common].to_numpy(dtype=float), b.loc[common].to_numpy(dtype=float))

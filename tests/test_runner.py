@@ -1,0 +1,160 @@
+"""The runner: records with provenance, resumption after a kill, failures recorded and the
+run going on, and the leaderboard showing them."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pidm_bench import runner as runner_mod
+from pidm_bench.interface import Capabilities, Method, Reconstruction
+from pidm_bench.registry import MethodEntry
+from pidm_bench.render.leaderboard import write_leaderboard
+from pidm_bench.results import load_records
+from pidm_bench.runner import RunSpec, run
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "plugin"
+
+
+def _spec(results_dir, method="linear-interp", **kw):
+    return RunSpec(method=method, systems=["lorenz63"], splits=["id"], trials=4, profile="smoke",
+                   results_dir=results_dir, progress=False, **kw)
+
+
+def test_records_carry_metrics_and_provenance_and_reruns_skip(results_dir):
+    counts = run(_spec(results_dir))
+    assert counts["lorenz63"]["ok"] == 4
+    records = load_records(results_dir)
+    assert sorted(r["trial"] for r in records) == [0, 1, 2, 3]
+    r = records[0]
+    assert r["status"] == "ok" and r["metrics"]["rmse"] > 0 and np.isfinite(r["metrics"]["mle_truth"])
+    assert set(r["metrics"]["mape_midpoint"]) == {"sigma", "rho", "beta"}
+    prov = r["provenance"]
+    assert prov["dataset_sha256"] and prov["suite_version"] and prov["libraries"]["numpy"]
+    assert prov["device"] == "cpu" and prov["git_commit"]
+    again = run(_spec(results_dir))
+    assert again["lorenz63"] == {"skipped": 4}
+    assert len(load_records(results_dir)) == 4
+
+
+class _Flaky(Method):
+    """Fails on the trial whose observations start highest, returns NaN for another."""
+
+    name = "flaky"
+    capabilities = Capabilities()
+    profiles = {"smoke": {"batch_size": 4}, "cpu": {}, "paper": {}}
+
+    def reconstruct(self, batch):
+        first = np.nanmax(batch.y[:, :, 0], axis=1)
+        if len(batch) > 1:
+            raise RuntimeError("batch failure")
+        if first[0] == _Flaky.bad:
+            raise ValueError("this trial breaks the method")
+        states = np.nan_to_num(batch.y, nan=0.0)
+        if first[0] == _Flaky.nan:
+            states[:, 5] = np.nan
+        return Reconstruction(states=states)
+
+
+class _WrongShape(Method):
+    name = "wrong-shape"
+    capabilities = Capabilities()
+    profiles = {"smoke": {}, "cpu": {}, "paper": {}}
+
+    def reconstruct(self, batch):
+        return Reconstruction(states=np.zeros((len(batch), 10, 3)))
+
+
+def _fake_entry(cls):
+    return MethodEntry(cls.name, f"tests:{cls.__name__}", "tests", "0", None)  # type: ignore[arg-type]
+
+
+def test_failing_and_diverging_trials_are_recorded_and_the_run_goes_on(results_dir, monkeypatch, tmp_path):
+    from pidm_bench.data.api import load_test_set
+
+    ts = load_test_set("lorenz63", "id")
+    maxima = np.nanmax(ts.y[:4, :, 0], axis=1)
+    _Flaky.bad, _Flaky.nan = maxima[1], maxima[2]
+    entries = {c.name: _fake_entry(c) for c in (_Flaky, _WrongShape)}
+    classes = {"flaky": _Flaky, "wrong-shape": _WrongShape}
+    monkeypatch.setattr(MethodEntry, "load", lambda self: classes[self.name])
+    monkeypatch.setattr(runner_mod, "get_entry", lambda name: entries[name])
+    run(_spec(results_dir, "flaky"))
+    run(_spec(results_dir, "wrong-shape"))
+    by = {(r["method"], r["trial"]): r for r in load_records(results_dir)}
+    assert [by[("flaky", i)]["status"] for i in range(4)] == ["ok", "failed", "diverged", "ok"]
+    assert "this trial breaks the method" in by[("flaky", 1)]["error"]
+    wrong = by[("wrong-shape", 0)]
+    assert wrong["status"] == "failed" and "shape" in wrong["error"] and "(4, 1000, 3)" not in wrong["error"]
+    paths = write_leaderboard(results_dir, "smoke", tmp_path / "board", reference="flaky")
+    text = (tmp_path / "board" / "leaderboard_conditions.md").read_text()
+    assert "flaky" in text and "wrong-shape" in text
+    assert any(p.suffix == ".tex" for p in paths) and any(p.suffix == ".html" for p in paths)
+
+
+@pytest.fixture(scope="module")
+def plugin_path(tmp_path_factory):
+    """The example plugin installed with pip into a folder of its own (no global change)."""
+    target = tmp_path_factory.mktemp("plugin")
+    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation",
+                    "--target", str(target), str(EXAMPLE)], check=True)
+    return target
+
+
+def _cli(args, plugin_path, results_dir, **kw):
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(plugin_path), os.environ.get("PYTHONPATH", "")])}
+    return subprocess.Popen([sys.executable, "-m", "pidm_bench.cli", *args, "--results", str(results_dir)]
+                            if args[0] == "run" else [sys.executable, "-m", "pidm_bench.cli", *args],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+
+
+def test_a_pip_installed_plugin_is_listed_checked_and_run(plugin_path, results_dir):
+    out, _ = _cli(["list"], plugin_path, results_dir).communicate(timeout=120)
+    assert "hold-last" in out and "pidm-bench-example-plugin" in out
+    check = _cli(["check-plugin", "hold-last"], plugin_path, results_dir)
+    out, err = check.communicate(timeout=300)
+    assert check.returncode == 0, out + err
+    assert "conforms" in out
+    proc = _cli(["run", "--method", "hold-last", "--system", "rossler", "--split", "id", "--trials", "2",
+                 "--quiet"], plugin_path, results_dir)
+    proc.communicate(timeout=300)
+    assert proc.returncode == 0
+    assert len(load_records(results_dir, "cpu")) == 2
+
+
+def test_a_killed_run_resumes_without_losing_or_duplicating_a_trial(plugin_path, results_dir):
+    args = ["run", "--method", "hold-last", "--system", "rossler", "--split", "id", "--trials", "12",
+            "--batch-size", "1", "--set", "delay_s=0.4", "--quiet"]
+    proc = _cli(args, plugin_path, results_dir)
+    files = lambda: list(results_dir.glob("cpu/hold-last/*.jsonl"))  # noqa: E731
+    deadline = time.time() + 240
+    while time.time() < deadline:
+        if files() and sum(1 for _ in open(files()[0])) >= 3:
+            break
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    before = [json.loads(line) for line in open(files()[0]) if line.strip().endswith("}")]
+    assert 3 <= len(before) < 12
+    resumed = _cli(args, plugin_path, results_dir)
+    resumed.communicate(timeout=300)
+    after = load_records(results_dir, "cpu")
+    trials = sorted(r["trial"] for r in after)
+    assert trials == list(range(12))
+    finished = {r["trial"]: r["finished_at"] for r in after}
+    assert all(finished[r["trial"]] == r["finished_at"] for r in before)
+
+
+def test_cli_errors_are_one_line(results_dir):
+    for args in (["run", "--method", "nope"], ["run", "--method", "linear-interp", "--system", "nope"],
+                 ["run", "--method", "linear-interp", "--split", "test"]):
+        proc = subprocess.run([sys.executable, "-m", "pidm_bench.cli", *args, "--results", str(results_dir)],
+                              capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 2
+        assert proc.stderr.count("\n") == 1 and "valid" in proc.stderr
