@@ -214,6 +214,13 @@ def build_parser() -> argparse.ArgumentParser:
             help="override a configuration value (JSON value)",
         )
         p.add_argument("--batch-size", type=int, default=None)
+        p.add_argument(
+            "--timeout",
+            type=float,
+            default=None,
+            metavar="SECONDS",
+            help="give up on a batch after this long (a hanging method fails its trials)",
+        )
         p.add_argument("--workers", type=int, default=1, help="systems run in parallel processes")
         p.add_argument("--executor", choices=["processes", "dask"], default="processes")
         p.add_argument("--scheduler", default=None, help="Dask scheduler address")

@@ -13,9 +13,12 @@ from __future__ import annotations
 
 import json
 import os
+import queue
+import threading
 import time
 import traceback
 from collections import Counter
+from collections.abc import Callable
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -61,6 +64,7 @@ class RunSpec:
     batch_size: int | None = None
     label: str | None = None
     progress: bool = True
+    timeout_s: float | None = None
 
     @property
     def name(self) -> str:
@@ -105,6 +109,35 @@ def _fit_or_load(method: Method, spec: RunSpec, system: str) -> dict[str, Any]:
     return info
 
 
+class TrialTimeout(Exception):
+    """A method that did not return within the run's ``timeout_s``."""
+
+
+def call_with_timeout(fn: Callable[[Any], Any], arg: Any, timeout_s: float | None) -> Any:
+    """``fn(arg)``, abandoned after ``timeout_s`` seconds. The call runs on a daemon thread,
+    so a method that hangs for good costs its trials, not the run (nor the exit)."""
+    if timeout_s is None:
+        return fn(arg)
+    outcome: queue.Queue = queue.Queue(maxsize=1)
+
+    def target() -> None:
+        try:
+            outcome.put((True, fn(arg)))
+        except BaseException as exc:  # handed to the caller below
+            outcome.put((False, exc))
+
+    threading.Thread(target=target, daemon=True).start()
+    try:
+        ok, value = outcome.get(timeout=timeout_s)
+    except queue.Empty:
+        raise TrialTimeout(
+            f"no result after {timeout_s:g} s; the method hangs or needs a larger --timeout"
+        ) from None
+    if not ok:
+        raise value
+    return value
+
+
 def _error_text(exc: BaseException) -> str:
     where = traceback.extract_tb(exc.__traceback__)[-1] if exc.__traceback__ else None
     at = f" (at {Path(where.filename).name}:{where.lineno})" if where else ""
@@ -140,7 +173,7 @@ class _ConditionRun:
 
     def reconstruct(self, indices: list[int]) -> Reconstruction:
         batch = make_batch(self.ts, indices, oracle=self.method.capabilities.oracle)
-        rec = self.method.reconstruct(batch)
+        rec = call_with_timeout(self.method.reconstruct, batch, self.spec.timeout_s)
         check_output(
             rec.states,
             rec.params,

@@ -158,3 +158,41 @@ def test_cli_errors_are_one_line(results_dir):
                               capture_output=True, text=True, timeout=120)
         assert proc.returncode == 2
         assert proc.stderr.count("\n") == 1 and "valid" in proc.stderr
+
+
+class _Hangs(Method):
+    name = "hangs"
+    capabilities = Capabilities()
+    profiles = {"smoke": {"batch_size": 1}, "cpu": {}, "paper": {}}
+
+    def reconstruct(self, batch):
+        if np.nanmax(batch.y[0, :, 0]) == _Hangs.stuck:
+            time.sleep(3600)
+        return Reconstruction(states=np.nan_to_num(batch.y, nan=0.0))
+
+
+def test_a_hanging_trial_times_out_and_the_run_goes_on(results_dir, monkeypatch):
+    from pidm_bench.data.api import load_test_set
+
+    _Hangs.stuck = np.nanmax(load_test_set("lorenz63", "id").y[1, :, 0])
+    monkeypatch.setattr(MethodEntry, "load", lambda self: _Hangs)
+    monkeypatch.setattr(runner_mod, "get_entry", lambda name: _fake_entry(_Hangs))
+    run(_spec(results_dir, "hangs", timeout_s=2.0))
+    status = {r["trial"]: (r["status"], r["error"]) for r in load_records(results_dir)}
+    assert [status[i][0] for i in range(4)] == ["ok", "failed", "ok", "ok"]
+    assert "no result after 2 s" in status[1][1]
+
+
+def test_systems_fan_out_to_local_processes(results_dir):
+    spec = RunSpec(method="linear-interp", systems=["lorenz63", "rossler"], splits=["ood"], trials=2,
+                   profile="smoke", results_dir=results_dir, progress=False)
+    counts = run(spec, workers=2)
+    assert counts == {"lorenz63": {"skipped": 0, "ok": 2}, "rossler": {"skipped": 0, "ok": 2}}
+    assert len(load_records(results_dir)) == 4
+
+
+def test_listing_methods_does_not_import_torch():
+    code = ("import sys; from pidm_bench.cli import main; main(['list']); "
+            "print('torch' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300).stdout
+    assert out.strip().splitlines()[-1] == "False"

@@ -72,3 +72,11 @@ def _paired_p(frame: pd.DataFrame, method: str, reference: str, system: str, spl
     b = cond[cond["method"] == reference].set_index("trial")[SCORE]
     common = a.index.intersection(b.index)
     return wilcoxon_paired(a.loc[common].to_numpy(dtype=float), b.loc[common].to_numpy(dtype=float))
+
+
+def truth_mle(stats: pd.DataFrame, system: str, split: str) -> float:
+    """The ground truth's mean MLE on a condition (the same for every method that ran it)."""
+    if stats.empty:
+        return float("nan")
+    hit = stats[(stats.system == system) & (stats.split == split)]["mle_truth"].dropna()
+    return float(hit.iloc[0]) if len(hit) else float("nan")

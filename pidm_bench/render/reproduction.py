@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pidm_bench.render.aggregate import condition_stats
+from pidm_bench.render.aggregate import condition_stats, truth_mle
 from pidm_bench.render.formats import MISSING, fmt, write_table
 from pidm_bench.results import load_records
 
@@ -108,7 +108,7 @@ def reproduction_rows(records: list[dict]) -> tuple[list[str], list[list[str]]]:
     for row in paper["lyapunov_id"]["rows"]:
         for column in paper["lyapunov_id"]["columns"]:
             if column == "ground_truth":
-                value = _ours(stats, "linear-interp", row["system"], "id", "mle_truth")
+                value = truth_mle(stats, row["system"], "id")
                 ours_method, note = "ground truth", "Rosenstein on our L = 1000 truth"
             else:
                 ours_method, note = COLUMN_NOTES[column]

@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 
 from pidm_bench.render.ablation import ablation_rows
-from pidm_bench.render.aggregate import condition_stats, latest
+from pidm_bench.render.aggregate import condition_stats, latest, truth_mle
 from pidm_bench.render.formats import MISSING, fmt, mean_std, write_table
 from pidm_bench.results import load_records, records_frame
 from pidm_bench.statistics import significance_label, summarise
@@ -52,12 +52,10 @@ def lyapunov_rows(stats: pd.DataFrame, split: str) -> tuple[list[str], list[list
     headers = ["system", "ground truth", *methods]
     rows = []
     for system in SYSTEM_NAMES:
-        present = [c for m in methods if (c := _cell(stats, m, system, split)) is not None]
-        truth = present[0].mle_truth if present else float("nan")
         rows.append(
             [
                 system,
-                fmt(truth, 3),
+                fmt(truth_mle(stats, system, split), 3),
                 *[
                     MISSING if (c := _cell(stats, m, system, split)) is None else fmt(c.mle_reconstruction, 3)
                     for m in methods
