@@ -268,24 +268,30 @@ def run_system(spec: RunSpec, system: str) -> dict[str, Any]:
     a method's failure: that is recorded per trial."""
     sys_ = get_system(system)
     entry = get_entry(spec.method)
-    cls = entry.load()
-    config = {**cls.default_config(spec.profile, sys_), **spec.overrides}
-    chash = config_hash({"config": config, "version": cls.version})
+    provenance = {
+        **base_provenance(),
+        "method_source": entry.distribution,
+        "method_version": entry.version,
+        **device_info(spec.device),
+    }
+    setup_error = None
+    try:
+        cls = entry.load()
+        config = {**cls.default_config(spec.profile, sys_), **spec.overrides}
+        chash = config_hash({"config": config, "version": cls.version})
+        oracle, labels = cls.capabilities.oracle, cls.capabilities.labels()
+        provenance.update({"method_class_version": cls.version, "config": config})
+    except Exception as exc:  # a plugin that does not import: its trials fail, the run goes on
+        setup_error = str(exc)
+        chash, oracle, labels = config_hash({"unloadable": spec.method, "error": setup_error}), False, []
     base = {
         "method": spec.name,
         "base_method": spec.method,
         "profile": spec.profile,
         "config_hash": chash,
-        "oracle": cls.capabilities.oracle,
-        "capabilities": cls.capabilities.labels(),
-        "provenance": {
-            **base_provenance(),
-            "method_source": entry.distribution,
-            "method_version": entry.version,
-            "method_class_version": cls.version,
-            "config": config,
-            **device_info(spec.device),
-        },
+        "oracle": oracle,
+        "capabilities": labels,
+        "provenance": provenance,
     }
     test_sets = {split: load_test_set(system, split, spec.protocol) for split in spec.splits}
     todo = {
@@ -299,12 +305,13 @@ def run_system(spec: RunSpec, system: str) -> dict[str, Any]:
         return dict(counts)
     method: Method | None = None
     fit_info: dict[str, Any] = {}
-    fit_error = None
-    try:
-        method = cls(sys_, config, spec.device)
-        fit_info = _fit_or_load(method, spec, system)
-    except Exception as exc:  # a method that cannot even be fitted fails all its trials
-        fit_error = f"fit failed: {_error_text(exc)}"
+    fit_error = setup_error
+    if fit_error is None:
+        try:
+            method = cls(sys_, config, spec.device)
+            fit_info = _fit_or_load(method, spec, system)
+        except Exception as exc:  # a method that cannot even be fitted fails all its trials
+            fit_error = f"fit failed: {_error_text(exc)}"
     for split, indices in todo.items():
         cond = _ConditionRun(spec, method, test_sets[split], fit_info, base, counts)
         if fit_error is not None:

@@ -196,3 +196,21 @@ def test_listing_methods_does_not_import_torch():
             "print('torch' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300).stdout
     assert out.strip().splitlines()[-1] == "False"
+
+
+def test_a_plugin_that_does_not_import_fails_its_trials_and_is_shown(results_dir, monkeypatch, tmp_path):
+    from pidm_bench.registry import PluginError
+
+    def broken(self):
+        raise PluginError("method 'ghost' (ghost:Method from ghost-plugin) does not import: "
+                          "ModuleNotFoundError: No module named 'ghost'; fix or reinstall that package")
+
+    monkeypatch.setattr(MethodEntry, "load", broken)
+    monkeypatch.setattr(runner_mod, "get_entry", lambda name: MethodEntry("ghost", "ghost:Method",
+                                                                          "ghost-plugin", "1", None))
+    counts = run(_spec(results_dir, "ghost"))
+    assert counts["lorenz63"]["failed"] == 4
+    records = load_records(results_dir)
+    assert all("does not import" in r["error"] for r in records)
+    write_leaderboard(results_dir, "smoke", tmp_path / "board", reference="ghost")
+    assert "ghost" in (tmp_path / "board" / "leaderboard_conditions.md").read_text()
