@@ -13,6 +13,7 @@ from pidm_bench.data.protocols import DEFAULT_PROTOCOL
 from pidm_bench.data.splits import TEST_SPLITS
 from pidm_bench.errors import BenchError
 from pidm_bench.interface import DEFAULT_PROFILE, PROFILES
+from pidm_bench.render.formats import write_index
 from pidm_bench.results import DEFAULT_RESULTS
 from pidm_bench.systems import SYSTEM_NAMES, get_system
 
@@ -152,6 +153,7 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
     from pidm_bench.render.leaderboard import write_leaderboard
 
     paths = write_leaderboard(Path(args.results), args.profile, Path(args.out), args.reference)
+    paths.append(write_index(Path(args.out)))
     print("\n".join(str(p) for p in paths))
     return 0
 
@@ -160,6 +162,7 @@ def cmd_tables(args: argparse.Namespace) -> int:
     from pidm_bench.render.tables import write_tables
 
     paths = write_tables(Path(args.results), args.profile, Path(args.out))
+    paths.append(write_index(Path(args.out)))
     print("\n".join(str(p) for p in paths))
     return 0
 
@@ -168,6 +171,7 @@ def cmd_compare_paper(args: argparse.Namespace) -> int:
     from pidm_bench.render.reproduction import write_reproduction
 
     paths = write_reproduction(Path(args.results), args.profile, Path(args.out))
+    paths.append(write_index(Path(args.out)))
     print("\n".join(str(p) for p in paths))
     return 0
 

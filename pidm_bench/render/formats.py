@@ -60,3 +60,14 @@ def write_table(
     for path, text in zip(paths, (md, tex, html), strict=True):
         path.write_text(text, encoding="utf-8")
     return paths
+
+
+def write_index(out_dir: Path) -> Path:
+    """``index.html``: links to every rendered page under ``out_dir`` (the static site)."""
+    pages = sorted(
+        p.relative_to(out_dir).as_posix() for p in out_dir.rglob("*.html") if p.name != "index.html"
+    )
+    html = _ENV.get_template("index.html.j2").render(pages=pages)
+    path = out_dir / "index.html"
+    path.write_text(html, encoding="utf-8")
+    return path
