@@ -11,6 +11,15 @@ from pidm_bench.interface import Capabilities, Method, ObservationBatch, Reconst
 _NO_CONFIG = {"smoke": {}, "cpu": {}, "paper": {}}
 
 
+def _per_trial(batch: ObservationBatch, interpolate) -> Reconstruction:
+    """Apply ``interpolate(knot_times, knot_values (K, D), times) -> (L, D)`` to each trial."""
+    out = np.empty(batch.y.shape)
+    for b in range(len(batch)):
+        observed = batch.mask[b]
+        out[b] = interpolate(batch.times[observed], batch.y[b, observed], batch.times)
+    return Reconstruction(states=out)
+
+
 class LinearInterp(Method):
     """Piecewise-linear interpolation of the noisy observations; constant beyond the first
     and last observed times."""
@@ -20,13 +29,12 @@ class LinearInterp(Method):
     profiles = _NO_CONFIG
 
     def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
-        t = batch.times
-        out = np.empty(batch.y.shape)
-        for b in range(len(batch)):
-            observed = batch.mask[b]
-            for c in range(batch.y.shape[-1]):
-                out[b, :, c] = np.interp(t, t[observed], batch.y[b, observed, c])
-        return Reconstruction(states=out)
+        return _per_trial(
+            batch,
+            lambda knots, values, t: np.stack(
+                [np.interp(t, knots, values[:, c]) for c in range(values.shape[1])], axis=1
+            ),
+        )
 
 
 class CubicSpline(Method):
@@ -38,12 +46,9 @@ class CubicSpline(Method):
     profiles = _NO_CONFIG
 
     def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
-        t = batch.times
-        out = np.empty(batch.y.shape)
-        for b in range(len(batch)):
-            observed = batch.mask[b]
-            knots = t[observed]
-            spline = _ScipyCubicSpline(knots, batch.y[b, observed], axis=0)
-            inside = spline(np.clip(t, knots[0], knots[-1]))
-            out[b] = inside
-        return Reconstruction(states=out)
+        return _per_trial(
+            batch,
+            lambda knots, values, t: _ScipyCubicSpline(knots, values, axis=0)(
+                np.clip(t, knots[0], knots[-1])
+            ),
+        )

@@ -24,12 +24,19 @@ def test_builtins_register_through_the_entry_point_group(fresh_registry):
         reg.get_entry("linear")
 
 
-def test_a_name_registered_by_two_distributions_is_an_error_naming_both(fresh_registry, tmp_path, monkeypatch):
-    dist = tmp_path / "other_plugin-1.0.dist-info"
+def _fake_distribution(root, name, entry, monkeypatch):
+    """A distribution's metadata (no code) on sys.path, registering ``entry``."""
+    dist = root / f"{name.replace('-', '_')}-1.0.dist-info"
     dist.mkdir()
-    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: other-plugin\nVersion: 1.0\n")
-    (dist / "entry_points.txt").write_text("[pidm_bench.methods]\nlinear-interp = other_plugin:Interp\n")
-    monkeypatch.setattr(sys, "path", [str(tmp_path), *sys.path])
+    (dist / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: 1.0\n")
+    (dist / "entry_points.txt").write_text(f"[pidm_bench.methods]\n{entry}\n")
+    monkeypatch.setattr(sys, "path", [str(root), *sys.path])
+
+
+def test_a_name_registered_by_two_distributions_is_an_error_naming_both(
+    fresh_registry, tmp_path, monkeypatch
+):
+    _fake_distribution(tmp_path, "other-plugin", "linear-interp = other_plugin:Interp", monkeypatch)
     with pytest.raises(reg.PluginError) as err:
         reg.registry()
     message = str(err.value)
@@ -37,10 +44,6 @@ def test_a_name_registered_by_two_distributions_is_an_error_naming_both(fresh_re
 
 
 def test_a_plugin_that_does_not_import_is_a_one_line_error(fresh_registry, tmp_path, monkeypatch):
-    dist = tmp_path / "broken_plugin-1.0.dist-info"
-    dist.mkdir()
-    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: broken-plugin\nVersion: 1.0\n")
-    (dist / "entry_points.txt").write_text("[pidm_bench.methods]\nbroken = no_such_module:Method\n")
-    monkeypatch.setattr(sys, "path", [str(tmp_path), *sys.path])
+    _fake_distribution(tmp_path, "broken-plugin", "broken = no_such_module:Method", monkeypatch)
     with pytest.raises(reg.PluginError, match="does not import.*no_such_module"):
         reg.get_method("broken")

@@ -1,0 +1,94 @@
+"""Speed of PIDM-DP on CPU: training throughput and reconstruction time per trajectory for
+the full DDPM sampler and the strided sampler, at the ``cpu`` profile's network size.
+
+Plain script (no dataset needed; untrained weights time the same as trained ones):
+
+    python benchmarks/bench_pidm_dp.py [--system lorenz63] [--trials 30] [--threads 2]
+
+Targets of the ``cpu`` profile on 2 cores: training about 5 minutes per system and
+reconstructing 30 trials in about a minute with the strided sampler.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+from methods.common.torch_utils import torch_generator
+from methods.pidm_dp.config import sampler_settings
+from methods.pidm_dp.diffusion import Schedule
+from methods.pidm_dp.guidance import GuidanceLoss
+from methods.pidm_dp.method import PIDMDP, build_network
+from methods.pidm_dp.sampler import GuidedSampler
+from methods.pidm_dp.training import eps_loss
+from methods.pidm_dp.unet import count_parameters
+from pidm_bench.data.normalisation import Normalisation
+from pidm_bench.systems import get_system
+
+L = 1000
+
+
+def _normalisation(system) -> Normalisation:
+    box = np.asarray(system.initial_box, dtype=float)
+    ranges = system.ranges("id")
+    return Normalisation(2 * box[:, 0] - 5, 2 * box[:, 1] + 5, ranges[:, 0], ranges[:, 1])
+
+
+def bench(system_name: str, profile: str, trials: int, ddpm_steps: int) -> None:
+    system = get_system(system_name)
+    config = PIDMDP.default_config(profile, system)
+    channels = system.state_dim + system.param_dim
+    net = build_network(config, channels)
+    schedule = Schedule(config["T"], config["beta_start"], config["beta_end"])
+    print(f"{system_name} {profile}: {count_parameters(net)} parameters, threads {torch.get_num_threads()}")
+
+    optimiser = torch.optim.AdamW(net.parameters(), lr=2e-4)
+    x0 = torch.rand(config["batch_size"], channels, L) * 2 - 1
+    start, n_steps = time.perf_counter(), 5
+    for _ in range(n_steps):
+        loss = eps_loss(net, schedule, x0, torch.randint(0, config["T"], (len(x0),)), torch.randn_like(x0))
+        optimiser.zero_grad()
+        loss.backward()
+        optimiser.step()
+    per_step = (time.perf_counter() - start) / n_steps
+    epoch = per_step * int(np.ceil(config["n_train"] / config["batch_size"]))
+    print(f"  train: {per_step:.2f} s per batch of {len(x0)}; {epoch:.0f} s per epoch of "
+          f"{config['n_train']}; {config['epochs']} epochs ~ {epoch * config['epochs'] / 60:.1f} min")
+
+    net.eval().requires_grad_(False)
+    rng = np.random.default_rng(0)
+    mask = rng.random((trials, L)) < 0.1
+    y = np.where(mask[..., None], rng.uniform(-1, 1, (trials, L, system.state_dim)), np.nan)
+    loss = GuidanceLoss.from_observations(system, _normalisation(system), 0.05, y, mask)
+    gens = [torch_generator(i) for i in range(trials)]
+    strided = sampler_settings(config, system)
+    for label, settings, scale in (
+        (f"strided {strided.steps} steps", strided, 1.0),
+        (f"ddpm ({ddpm_steps} of {config['T']} steps timed)", sampler_settings(
+            {**config, "sampler": "strided", "steps": ddpm_steps}, system), config["T"] / ddpm_steps),
+    ):
+        start = time.perf_counter()
+        GuidedSampler(net, schedule, settings).sample((channels, L), gens, loss)
+        seconds = (time.perf_counter() - start) * scale
+        note = " (extrapolated to all T steps)" if scale != 1.0 else ""
+        print(f"  reconstruct, {label}: {seconds:.1f} s for {trials} trials = "
+              f"{seconds / trials:.2f} s per trial{note}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--system", default="lorenz63")
+    parser.add_argument("--profile", default="cpu")
+    parser.add_argument("--trials", type=int, default=30)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--ddpm-steps", type=int, default=20, help="DDPM steps actually timed")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    bench(args.system, args.profile, args.trials, args.ddpm_steps)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,276 @@
+"""``csdi``: conditional score-based diffusion imputation (Tashiro et al. 2021), trained on
+the system's training trajectories and conditioned on a trial's observations.
+
+Sources: the paper (NeurIPS 2021) and the reference repository ermongroup/CSDI
+(config/base.yaml; facts in shared/reference/baseline_sources.md): 4 residual layers,
+64 channels, 8 heads, step embedding 128, time embedding 128, feature embedding 16,
+T = 50 steps of the "quad" schedule from 1e-4 to 0.5, 200 epochs, batch 16, lr 1e-3 with
+weight decay 1e-6, the "random" target strategy, per-feature standardisation, the median
+of 100 samples as the point estimate. The ``paper`` profile is that configuration.
+
+Our choices, for this data:
+
+* The training split is complete and clean, so every entry counts as observed; the
+  "random" strategy then hides a uniform share of the entries of each training window as
+  targets. The conditioning values carry Gaussian noise of the benchmark protocol's std
+  (0.05 normalised, in standardised units), the targets are clean: the model learns to
+  denoise and impute as a test trial requires. ``protocol_share`` > 0 instead draws that
+  share of the training masks from the benchmark's pattern (whole time steps at 10%), the
+  analogue of the reference's "mix" strategy with historical masks (off by default).
+* Sequences of L = 1000 steps are imputed in overlapping windows of ``window`` steps
+  (stride ``stride``), each time index taken from the window whose centre is nearest, as
+  the reference imputes long series (PM2.5) in fixed-length windows; training uses random
+  windows of the same length. The ``paper`` profile uses one window of 1000 steps.
+* Optimisation uses the shared AdamW loop with cosine decay (the reference: Adam with
+  x0.1 steps at 75% and 90% of training) and keeps the epoch of lowest validation loss.
+* ``cpu`` reductions (2 CPU cores): 2 residual layers, 32 channels, time embedding 32,
+  windows of 100 steps without overlap, 3 samples, a wall-clock training budget; heads,
+  schedule, steps and feature embedding are the reference's.
+
+At observed entries the reconstruction (and every sample) is the observation itself, as
+imputation keeps what is observed; elsewhere the point estimate is the per-entry median of
+the samples.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from pidm_bench.data.protocols import DEFAULT_PROTOCOL, get_protocol
+from pidm_bench.interface import Capabilities, Method, ObservationBatch, Reconstruction, TrainingData
+
+if TYPE_CHECKING:
+    import torch
+
+_REFERENCE = {
+    "layers": 4,
+    "channels": 64,
+    "heads": 8,
+    "step_emb": 128,
+    "time_emb": 128,
+    "feature_emb": 16,
+    "steps": 50,
+    "beta_start": 1e-4,
+    "beta_end": 0.5,
+    "lr": 1e-3,
+    "weight_decay": 1e-6,
+    "batch_size": 16,
+    "protocol_share": 0.0,
+    "seed": 0,
+    "chunk_tokens": 200_000,
+}
+
+
+class CSDI(Method):
+    """CSDI imputation of the state channels; returns the samples and their median."""
+
+    name = "csdi"
+    version = "1"
+    capabilities = Capabilities(probabilistic=True, needs_torch=True, trainable=True)
+    profiles = {
+        "smoke": {
+            **_REFERENCE,
+            "layers": 1,
+            "channels": 16,
+            "heads": 2,
+            "step_emb": 32,
+            "time_emb": 16,
+            "feature_emb": 4,
+            "steps": 20,
+            "window": 50,
+            "stride": 40,
+            "n_samples": 3,
+            "n_train": 16,
+            "n_val": 4,
+            "windows_per_traj": 4,
+            "epochs": 4,
+            "patience": 4,
+            "max_seconds": 30.0,
+        },
+        "cpu": {
+            **_REFERENCE,
+            "layers": 2,
+            "channels": 32,
+            "time_emb": 32,
+            "window": 100,
+            "stride": 100,
+            "n_samples": 3,
+            "n_train": 900,
+            "n_val": 20,
+            "windows_per_traj": 1,
+            "epochs": 200,
+            "patience": 15,
+            "max_seconds": 180.0,
+        },
+        "paper": {
+            **_REFERENCE,
+            "window": 1000,
+            "stride": 1000,
+            "n_samples": 100,
+            "n_train": 900,
+            "n_val": 100,
+            "windows_per_traj": 1,
+            "epochs": 200,
+            "patience": 200,
+            "max_seconds": None,
+        },
+    }
+
+    def __init__(self, system: Any, config: dict[str, Any] | None = None, device: str = "cpu") -> None:
+        import torch
+
+        from methods.csdi.diffusion import QuadSchedule
+        from methods.csdi.model import CSDINet
+
+        super().__init__(system, config, device)
+        c = self.config
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(c["seed"])
+            self.net = CSDINet(
+                system.state_dim,
+                c["channels"],
+                c["layers"],
+                c["heads"],
+                c["step_emb"],
+                c["time_emb"],
+                c["feature_emb"],
+            ).to(device)
+        self.schedule = QuadSchedule(c["beta_start"], c["beta_end"], c["steps"], device)
+        self.protocol = get_protocol(DEFAULT_PROTOCOL)
+
+    def _standardise(self, x_norm: np.ndarray) -> torch.Tensor:
+        """(N, L, D) normalised -> (N, K=D, L) standardised tensor."""
+        import torch
+
+        x = torch.as_tensor(x_norm, dtype=torch.float32, device=self.device)
+        return ((x - self.net.feature_mean) / self.net.feature_std).transpose(1, 2)
+
+    def _windows(self, x: np.ndarray, rng: np.random.Generator, count: int) -> np.ndarray:
+        """``count`` random windows per trajectory of x (N, L, D) -> (N * count, window, D)."""
+        n, length, _ = x.shape
+        window = min(self.config["window"], length)
+        starts = rng.integers(0, length - window + 1, size=(n, count))
+        rows = starts[..., None] + np.arange(window)
+        return x[np.arange(n)[:, None, None], rows].reshape(n * count, window, -1)
+
+    def _loss(self, batch: tuple[torch.Tensor, int]) -> torch.Tensor:
+        """Noise loss of clean windows (B, K, W) under random (or protocol) masks with noisy
+        conditioning values; all randomness from the batch's own seed."""
+        import torch
+
+        from methods.common.torch_utils import torch_generator
+        from methods.csdi.diffusion import noise_loss, protocol_cond_mask, random_cond_mask
+
+        target, seed = batch
+        c = self.config
+        g = torch_generator(seed, self.device)
+        shape = tuple(target.shape)
+        mask = random_cond_mask(shape, g, self.device)
+        if c["protocol_share"] > 0:
+            use_protocol = torch.rand(shape[0], generator=g, device=self.device) < c["protocol_share"]
+            pattern = protocol_cond_mask(shape, self.protocol.density, g, self.device)
+            mask = torch.where(use_protocol[:, None, None], pattern, mask)
+        noise_std = self.protocol.noise_std / self.net.feature_std[None, :, None]
+        cond_values = target + noise_std * torch.randn(shape, generator=g, device=self.device)
+        return noise_loss(self.net, self.schedule, target, cond_values, mask, g)
+
+    def fit(self, data: TrainingData) -> dict[str, Any]:
+        import torch
+
+        from methods.common.torch_utils import TrainConfig, train
+
+        c = self.config
+        norm = data.normalisation
+        train_x = norm.normalise_states(data.load("train", c["n_train"]).states)
+        val_x = norm.normalise_states(data.load("val", c["n_val"]).states)
+        flat = train_x.reshape(-1, train_x.shape[-1])
+        self.net.feature_mean.copy_(torch.as_tensor(flat.mean(axis=0)))
+        self.net.feature_std.copy_(torch.as_tensor(flat.std(axis=0) + 1e-6))
+        val_windows = self._standardise(self._windows(val_x, np.random.default_rng(c["seed"]), 4))
+        val = [
+            (val_windows[i : i + c["batch_size"]], c["seed"] + i)
+            for i in range(0, len(val_windows), c["batch_size"])
+        ]
+
+        def train_batches(epoch: int):
+            rng = np.random.default_rng([c["seed"], epoch])
+            windows = self._standardise(self._windows(train_x, rng, c["windows_per_traj"]))
+            order = rng.permutation(len(windows))
+            for j, i in enumerate(range(0, len(order), c["batch_size"])):
+                yield windows[order[i : i + c["batch_size"]]], int(rng.integers(2**62)) + j
+
+        config = TrainConfig(
+            epochs=c["epochs"],
+            lr=c["lr"],
+            weight_decay=c["weight_decay"],
+            patience=c["patience"],
+            max_seconds=c["max_seconds"],
+        )
+        return train(
+            self.net, self._loss, train_batches, lambda: val, config, desc=f"csdi {self.system.name}"
+        )
+
+    def save(self, directory: Path) -> None:
+        from methods.common.torch_utils import save_module
+
+        save_module(self.net, directory)
+
+    def load(self, directory: Path) -> None:
+        from methods.common.torch_utils import load_module
+
+        load_module(self.net, directory)
+
+    def _impute(self, cond_values: torch.Tensor, cond_mask: torch.Tensor, seeds: np.ndarray) -> torch.Tensor:
+        """Samples (B, S, K, L) in standardised units for B trials, window by window; trial b's
+        noise comes from its own generator, so its samples do not depend on the batch."""
+        import torch
+
+        from methods.common.torch_utils import torch_generator
+        from methods.csdi.diffusion import sample, window_owner, window_starts
+
+        c = self.config
+        b, k, length = cond_values.shape
+        window = min(c["window"], length)
+        starts = window_starts(length, window, c["stride"])
+        rows = torch.as_tensor(starts[:, None] + np.arange(window), device=self.device)
+        n_seq = c["n_samples"] * len(starts)  # sequences per trial
+
+        def windows(v: torch.Tensor) -> torch.Tensor:  # (B, K, L) -> (B * S * n_win, K, W)
+            w = v[:, :, rows].permute(0, 2, 1, 3)[:, None].expand(-1, c["n_samples"], -1, -1, -1)
+            return w.reshape(-1, k, window)
+
+        vals, masks = windows(cond_values), windows(cond_mask)
+        chunk = max(1, c["chunk_tokens"] // (k * window))
+        group = max(1, chunk // n_seq)
+        gens = [torch_generator(s, self.device) for s in seeds]
+        out = []
+        for g0 in range(0, b, group):
+            g_gens = gens[g0 : g0 + group]
+            sl = slice(g0 * n_seq, (g0 + len(g_gens)) * n_seq)
+
+            def draw(g_gens=g_gens):
+                return torch.cat(
+                    [torch.randn((n_seq, k, window), generator=g, device=self.device) for g in g_gens]
+                )
+
+            out.append(sample(self.net, self.schedule, vals[sl], masks[sl], draw, chunk))
+        x = torch.cat(out).reshape(b, c["n_samples"], len(starts), k, window)
+        owner, pos = window_owner(length, window, starts)
+        stitched = x.permute(2, 4, 0, 1, 3)[torch.as_tensor(owner), torch.as_tensor(pos)]  # (L, B, S, K)
+        return stitched.permute(1, 2, 3, 0)
+
+    def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
+        import torch
+
+        self.net.eval()
+        cond_values = self._standardise(np.nan_to_num(batch.y_norm))
+        cond_mask = torch.as_tensor(batch.mask, device=self.device)[:, None, :].expand_as(cond_values)
+        with torch.no_grad():
+            x = self._impute(cond_values, cond_mask, batch.seeds)
+        x = torch.where(cond_mask[:, None], cond_values[:, None], x)
+        x = x.transpose(2, 3) * self.net.feature_std + self.net.feature_mean  # (B, S, L, D) normalised
+        samples = batch.normalisation.denormalise_states(x.cpu().double().numpy())
+        return Reconstruction(states=np.median(samples, axis=1), samples=samples)

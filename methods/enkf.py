@@ -1,0 +1,209 @@
+"""Ensemble data-assimilation baselines (the paper's "operational gold standard"):
+
+* ``enkf``: stochastic (perturbed-observation) EnKF with the true parameters, an oracle;
+* ``enkf-aug``: the same filter with the parameters appended to the state as constant
+  components, so it estimates them (scored by MAPE);
+* ``enks``: an ensemble Rauch-Tung-Striebel smoother on top of the oracle filter, so every
+  step of the reconstruction uses the future observations too (not in the paper: the
+  strong classical baseline for full-trajectory reconstruction).
+
+All three follow paper section 6.2 (50 members, inflation 1.02 on the analysis anomalies,
+RK4 at the sample spacing, optionally in sub-steps) with one deliberate difference: the
+initial ensemble is drawn from the training split's climatology (states pooled from
+training trajectories, see ``methods.ensemble.climatology``), never from the test truth;
+the paper's code seeded it around the true x(0). The prior of the augmented parameters is
+the paper code's: training-range midpoint + N(0, (0.3 width)^2). The reconstruction is the
+ensemble mean at every step (the analysis mean at observed steps). Blown-up members are
+replaced and counted; a trial whose ensemble is lost comes back NaN from that step on, with
+``diverged`` in its diagnostics.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from methods.ensemble import Climatology, FilterResult, FilterSettings, rts_smooth, run_filter
+from methods.ensemble.filter import Forecast
+from pidm_bench.integrators import rk4_integrate
+from pidm_bench.interface import (
+    Capabilities,
+    Method,
+    ObservationBatch,
+    Reconstruction,
+    TrainingData,
+)
+from pidm_bench.systems import System
+from pidm_bench.systems.base import VectorField
+
+# RK4 sub-steps per 0.05 sample, stated for every system (`python benchmarks/bench_enkf.py
+# sweep --system NAME` measures them on the training and validation splits). On
+# Rabinovich-Fabrikant single steps are stable with a margin of about 3 on the training
+# split (max h|lambda| 0.6 against RK4's 2.8; no member resets; 2 and 4 sub-steps give the
+# same validation RMSE); 2 sub-steps double that margin for states the training split does
+# not visit (its stiffness grows as x^2), at 0.06 s of CPU per trajectory.
+_SUBSTEPS = {"lorenz63": 1, "rossler": 1, "hyper5d": 1, "lorenz96": 1, "rabinovich_fabrikant": 2}
+
+_SHARED: dict[str, Any] = {
+    "members": 50,
+    "inflation": 1.02,
+    "regularisation": 0.0,
+    "derivative_clip": None,
+    "state_clip": None,
+    "blowup_factor": 10.0,
+    "reset_jitter": 0.1,
+    "climatology_trajectories": 100,
+    "climatology_stride": 10,
+    "param_prior_std": 0.3,
+    # Decorrelation factor on the RTS gains (DAPPER uses 0.99): chosen on the validation
+    # split, where it slightly lowers the error and stops rare backward blow-ups.
+    "smoother_damping": 0.99,
+    # Trials assimilated together (the runner's batches): the work is vectorised over them.
+    # The smoother keeps (B, L-1, D, D) gains: 96 MB for 30 Lorenz-96 trials.
+    "batch_size": 30,
+}
+
+
+def _profiles() -> dict[str, dict[str, Any]]:
+    per_system = {name: {"substeps": k} for name, k in _SUBSTEPS.items()}
+    smoke = {**_SHARED, "members": 16, "climatology_trajectories": 4, "per_system": per_system}
+    cpu = {**_SHARED, "per_system": per_system}
+    # Paper section 6.2 and its code: eps_reg 1e-4, derivative clip 1e6, single RK4 steps,
+    # per-step state clip |x| <= 50 on Rabinovich-Fabrikant.
+    paper = {**_SHARED, "regularisation": 1e-4, "derivative_clip": 1e6,
+             "per_system": {**{name: {"substeps": 1} for name in _SUBSTEPS},
+                            "rabinovich_fabrikant": {"substeps": 1, "state_clip": 50.0}}}
+    return {"smoke": smoke, "cpu": cpu, "paper": paper}
+
+
+class _EnsembleMethod(Method):
+    """What the three filters share: the climatology (fitted, saved, loaded), the model
+    forecast, the per-trial random streams, the filter settings and the diagnostics."""
+
+    version = "1"
+    profiles = _profiles()
+
+    def __init__(self, system: System, config: dict[str, Any] | None = None,
+                 device: str = "cpu") -> None:
+        super().__init__(system, config, device)
+        self.climatology: Climatology | None = None
+
+    def fit_identity(self) -> dict[str, Any]:
+        # Only the climatology is fitted, and all three methods share it.
+        keys = ("climatology_trajectories", "climatology_stride")
+        return {"method": "ensemble-climatology", "version": self.version,
+                "config": {k: self.config[k] for k in keys}}
+
+    def fit(self, data: TrainingData) -> dict[str, Any]:
+        train = data.load("train", self.config["climatology_trajectories"])
+        self.climatology = Climatology.from_trajectories(train.states, self.config["climatology_stride"])
+        return {"climatology_states": len(self.climatology.states), "trajectories": len(train)}
+
+    def save(self, directory: Path) -> None:
+        self._fitted().save(directory)
+
+    def load(self, directory: Path) -> None:
+        self.climatology = Climatology.load(directory)
+
+    def _fitted(self) -> Climatology:
+        if self.climatology is None:
+            raise RuntimeError(f"{self.name}: call fit() or load() before reconstruct()")
+        return self.climatology
+
+    def _rngs(self, batch: ObservationBatch) -> list[np.random.Generator]:
+        return [np.random.default_rng(int(s)) for s in batch.seeds]
+
+    def _initial_states(self, rngs: list[np.random.Generator]) -> np.ndarray:
+        """(B, N, D) climatological members, each trial from its own stream."""
+        climatology = self._fitted()
+        return np.stack([climatology.draw(r, self.config["members"]) for r in rngs])
+
+    def _field(self) -> VectorField:
+        field, clip = self.system.vector_field, self.config["derivative_clip"]
+        if clip is None:
+            return field
+        return lambda x, p: np.clip(field(x, p), -clip, clip)
+
+    def _propagate(self, x: np.ndarray, p: np.ndarray, dt: float) -> np.ndarray:
+        x = rk4_integrate(self._field(), x, p, dt, self.config["substeps"])
+        clip = self.config["state_clip"]
+        return x if clip is None else np.clip(x, -clip, clip)
+
+    def _filter(self, batch: ObservationBatch, initial: np.ndarray, forecast: Forecast,
+                rngs: list[np.random.Generator], keep_gains: bool = False) -> FilterResult:
+        settings = FilterSettings(
+            inflation=self.config["inflation"],
+            regularisation=self.config["regularisation"],
+            blowup_bound=self.config["blowup_factor"] * self.system.amplitude_bound,
+            reset_jitter=self.config["reset_jitter"],
+            keep_gains=keep_gains,
+        )
+        return run_filter(initial, forecast, batch.y, batch.mask, batch.noise_std, rngs, settings)
+
+    def _diagnostics(self, result: FilterResult) -> list[dict[str, Any]]:
+        return [
+            {"member_resets": int(resets), "analyses": int(analyses), "diverged": bool(lost >= 0),
+             "lost_at_step": int(lost) if lost >= 0 else None, "substeps": int(self.config["substeps"])}
+            for resets, analyses, lost in zip(result.resets, result.analyses, result.lost_at, strict=True)
+        ]
+
+
+class EnKF(_EnsembleMethod):
+    """Stochastic EnKF with the true parameters (oracle); reconstruction = ensemble mean."""
+
+    name = "enkf"
+    capabilities = Capabilities(oracle=True, trainable=True)
+
+    def _run(self, batch: ObservationBatch, keep_gains: bool) -> FilterResult:
+        rngs = self._rngs(batch)
+        params = np.asarray(batch.true_params, dtype=float)[:, None, :]
+
+        def forecast(ensemble: np.ndarray) -> np.ndarray:
+            return self._propagate(ensemble, params, batch.dt)
+
+        return self._filter(batch, self._initial_states(rngs), forecast, rngs, keep_gains)
+
+    def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
+        result = self._run(batch, keep_gains=False)
+        return Reconstruction(states=result.mean_a, diagnostics=self._diagnostics(result))
+
+
+class EnKS(EnKF):
+    """Ensemble RTS smoother on the oracle EnKF: the smoothed mean at every step."""
+
+    name = "enks"
+
+    def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
+        result = self._run(batch, keep_gains=True)
+        states = rts_smooth(result.mean_a, result.mean_f, result.gains, self.config["smoother_damping"])
+        return Reconstruction(states=states, diagnostics=self._diagnostics(result))
+
+
+class AugmentedEnKF(_EnsembleMethod):
+    """Stochastic EnKF on the state augmented with the parameters (constant under the
+    forecast), the paper code's EnKF; parameter estimate = final ensemble mean."""
+
+    name = "enkf-aug"
+    capabilities = Capabilities(estimates_parameters=True, trainable=True)
+
+    def _initial_params(self, rngs: list[np.random.Generator]) -> np.ndarray:
+        """(B, N, P): training-range midpoint + N(0, (param_prior_std x width)^2)."""
+        ranges = self.system.ranges("train")
+        std = self.config["param_prior_std"] * (ranges[:, 1] - ranges[:, 0])
+        shape = (self.config["members"], len(ranges))
+        return np.stack([ranges.mean(axis=1) + std * r.standard_normal(shape) for r in rngs])
+
+    def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
+        rngs = self._rngs(batch)
+        initial = np.concatenate([self._initial_states(rngs), self._initial_params(rngs)], axis=-1)
+        dim = self.system.state_dim
+
+        def forecast(ensemble: np.ndarray) -> np.ndarray:
+            params = ensemble[..., dim:]
+            return np.concatenate([self._propagate(ensemble[..., :dim], params, batch.dt), params], axis=-1)
+
+        result = self._filter(batch, initial, forecast, rngs)
+        return Reconstruction(states=result.mean_a[..., :dim], params=result.final[..., dim:].mean(axis=1),
+                              diagnostics=self._diagnostics(result))

@@ -1,0 +1,14 @@
+"""Ensemble data assimilation in numpy, batched over trials and members: the stochastic
+(perturbed-observation) EnKF analysis, the cycling filter with divergence handling, the
+ensemble Rauch-Tung-Striebel smoother and the climatological prior. ``methods.enkf`` wraps
+them as benchmark methods; the twin-experiment tests run them directly."""
+
+from methods.ensemble.analysis import perturbed_obs_analysis
+from methods.ensemble.climatology import Climatology
+from methods.ensemble.filter import FilterResult, FilterSettings, run_filter
+from methods.ensemble.smoother import rts_gain, rts_smooth
+
+__all__ = [
+    "Climatology", "FilterResult", "FilterSettings", "perturbed_obs_analysis", "rts_gain",
+    "rts_smooth", "run_filter",
+]

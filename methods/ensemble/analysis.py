@@ -1,0 +1,49 @@
+"""The stochastic EnKF analysis (perturbed observations), batched over trials.
+
+Burgers, van Leeuwen and Evensen (1998); Evensen (2009), "Data Assimilation: the Ensemble
+Kalman Filter"; paper eq. (enkf). Every member is pulled towards its own perturbed copy of
+the observation with the Kalman gain built from the ensemble covariance. The observation
+operator selects the first ``m`` components of the ensemble vector (the state channels; in
+the augmented filter the parameters follow them and are updated through their sample
+cross-covariance with the state).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def perturbed_obs_analysis(
+    ensemble: np.ndarray,
+    y: np.ndarray,
+    obs_std: np.ndarray,
+    noise: np.ndarray,
+    inflation: float = 1.0,
+    regularisation: float = 0.0,
+) -> np.ndarray:
+    """One analysis of ``b`` trials at once; returns the analysis ensemble (b, N, n).
+
+    ``ensemble`` (b, N, n) is the forecast ensemble E^f of N members, ``y`` (b, m) the
+    observations of its first m components, ``obs_std`` (b, m) the observation noise std
+    (R = diag(obs_std^2)), ``noise`` (b, N, m) standard-normal draws for the observation
+    perturbations eta_i. The perturbations are centred over members (as DAPPER's
+    'PertObs' does), so the analysis mean is exactly the Kalman update of the forecast
+    mean with the sample covariance P^f. ``inflation`` multiplies the analysis anomalies
+    (x^a_i <- mean^a + infl (x^a_i - mean^a)); ``regularisation`` adds eps I to P^f before
+    the gain (the paper's eps_reg).
+    """
+    n_members, n_comp = ensemble.shape[1:]
+    m = y.shape[-1]
+    anomalies = ensemble - ensemble.mean(axis=1, keepdims=True)
+    cov = np.einsum("bin,bik->bnk", anomalies, anomalies) / (n_members - 1)
+    if regularisation:
+        cov = cov + regularisation * np.eye(n_comp)
+    innovation_cov = cov[:, :m, :m] + np.einsum("bi,ij->bij", obs_std**2, np.eye(m))
+    # K^T = S^-1 H P^f since S and P^f are symmetric; H P^f is the first m rows of P^f.
+    gain_t = np.linalg.solve(innovation_cov, cov[:, :m, :])
+    eta = noise * obs_std[:, None, :]
+    eta -= eta.mean(axis=1, keepdims=True)
+    innovations = y[:, None, :] + eta - ensemble[..., :m]
+    analysis = ensemble + innovations @ gain_t
+    mean = analysis.mean(axis=1, keepdims=True)
+    return mean + inflation * (analysis - mean)

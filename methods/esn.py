@@ -1,0 +1,166 @@
+"""``esn``: an echo state network fitted on clean training trajectories and run in closed
+loop on a test trial, taking the observation wherever one exists.
+
+Sources: Jaeger (2001), "The echo state approach to analysing and training recurrent
+neural networks" (GMD report 148): input weights uniform in (-s, s), a sparse random
+reservoir scaled to spectral radius rho, leaky tanh update, washout, ridge readout;
+Pathak et al. (2018), "Model-free prediction of large spatiotemporally chaotic systems
+from data", PRL 120, 024102: closed-loop prediction and the squared half of the reservoir
+in the readout features, which breaks the odd symmetry of tanh. The paper's setting
+(shared/reference/baseline_sources.md): 500 units, spectral radius 0.95, density 5%,
+input scale 0.1, ridge 1e-6, 50 training trajectories.
+
+Notation: ``u_t`` (D,) the input at step t (normalised state), ``r_t`` (n,) the reservoir
+state, ``f(r)`` the readout features ``[1, r, r_even^2]``, ``W_out`` the readout, so that
+``r_{t+1} = (1 - a) r_t + a tanh(W r_t + W_in u_t)`` and ``u_hat_{t+1} = W_out f(r_{t+1})``.
+The features are built by one function at training and at test time (the paper's code
+had an off-by-one between the two).
+
+Differences from the paper's code: the network works in normalised units (the paper's in
+physical units); the ``cpu`` profile drives the reservoir during training with the clean
+inputs plus Gaussian noise of std ``train_noise`` (the usual ESN regulariser for closed-loop
+stability; without it the closed loop on Lorenz63 locks into a saturated state) and picks
+``train_noise`` and the ridge from small grids by closed-loop reconstruction error on
+validation trajectories observed with the benchmark protocol (the ``paper`` profile keeps
+no noise and ridge 1e-6). Closed-loop predictions are clipped to ``+-clip`` normalised
+units so an unstable readout cannot overflow.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse
+import scipy.sparse.linalg
+
+from methods.common.observations import observe_split
+from pidm_bench.interface import Capabilities, Method, ObservationBatch, Reconstruction, TrainingData
+
+_SHARED = {"units": 500, "spectral_radius": 0.95, "density": 0.05, "input_scale": 0.1, "leak": 1.0,
+           "washout": 100, "clip": 2.0, "squared_features": True, "seed": 0}
+
+
+class ESN(Method):
+    """Echo state network with a ridge readout, closed loop with observation substitution."""
+
+    name = "esn"
+    version = "1"
+    capabilities = Capabilities(trainable=True)
+    profiles = {
+        "smoke": {**_SHARED, "units": 100, "n_train": 8, "n_val": 4, "noise_grid": [0.0, 0.02],
+                  "ridge_grid": [1e-6, 1e-2]},
+        "cpu": {**_SHARED, "n_train": 50, "n_val": 20, "noise_grid": [0.0, 0.05, 0.1],
+                "ridge_grid": [1e-6, 1e-4, 1e-2, 1.0]},
+        "paper": {**_SHARED, "n_train": 50, "n_val": 0, "noise_grid": [0.0], "ridge_grid": [1e-6]},
+    }
+
+    def __init__(self, system: Any, config: dict[str, Any] | None = None, device: str = "cpu") -> None:
+        super().__init__(system, config, device)
+        self.w_in, self.w_res = self._reservoir()
+        self.w_out: np.ndarray | None = None
+
+    def _reservoir(self) -> tuple[np.ndarray, np.ndarray]:
+        """Input weights (n, D) uniform in (-s, s) and the sparse reservoir (n, n), dense,
+        rescaled to the configured spectral radius."""
+        c = self.config
+        rng = np.random.default_rng(c["seed"])
+        n, d = c["units"], self.system.state_dim
+        w_in = rng.uniform(-c["input_scale"], c["input_scale"], size=(n, d))
+        w = scipy.sparse.random(n, n, density=c["density"], random_state=rng,
+                                data_rvs=lambda k: rng.uniform(-1.0, 1.0, k), format="csr")
+        radius = abs(scipy.sparse.linalg.eigs(w, k=1, which="LM", return_eigenvectors=False,
+                                              v0=np.ones(n))[0])
+        return w_in, (w * (c["spectral_radius"] / radius)).toarray()
+
+    def _step(self, r: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """One leaky reservoir update for a batch: r (B, n), u (B, D)."""
+        a = self.config["leak"]
+        return (1.0 - a) * r + a * np.tanh(r @ self.w_res.T + u @ self.w_in.T)
+
+    def _features(self, r: np.ndarray) -> np.ndarray:
+        """Readout features ``[1, r, r_even^2]`` of reservoir states r (..., n)."""
+        parts = [np.ones(r.shape[:-1] + (1,)), r]
+        if self.config["squared_features"]:
+            parts.append(r[..., ::2] ** 2)
+        return np.concatenate(parts, axis=-1)
+
+    def _teacher_forced(self, u: np.ndarray) -> np.ndarray:
+        """Reservoir states r_1..r_{L-1} (N, L-1, n) driven by the true inputs u (N, L, D)."""
+        r = np.zeros((u.shape[0], self.config["units"]))
+        states = np.empty((u.shape[0], u.shape[1] - 1, r.shape[1]))
+        for t in range(u.shape[1] - 1):
+            r = self._step(r, u[:, t])
+            states[:, t] = r
+        return states
+
+    def _closed_loop(self, mask: np.ndarray, y_norm: np.ndarray, w_out: np.ndarray) -> np.ndarray:
+        """Reconstruction (B, L, D), normalised: the network starts from r = 0 at each trial's
+        first observation and feeds back its own prediction except where an observation
+        exists; before the first observation the first observed value is held."""
+        n_trials, n_steps, _ = y_norm.shape
+        first = mask.argmax(axis=1)
+        rows = np.arange(n_trials)
+        out = np.broadcast_to(y_norm[rows, first][:, None], y_norm.shape).copy()
+        r = np.zeros((n_trials, self.config["units"]))
+        u = out[:, 0]
+        clip = self.config["clip"]
+        for t in range(n_steps - 1):
+            started = (t >= first)[:, None]
+            r = np.where(started, self._step(r, u), r)
+            pred = np.clip(self._features(r) @ w_out.T, -clip, clip)
+            u = np.where(mask[:, t + 1, None], y_norm[:, t + 1], pred)
+            out[:, t + 1] = np.where(started, u, out[:, t + 1])
+        return out
+
+    def _readouts(self, u: np.ndarray, noise: float) -> dict[float, np.ndarray]:
+        """Ridge readouts ``W_out = Y F^T (F F^T + beta I)^-1``, one per ridge ``beta`` of the
+        grid, from teacher forcing on u (N, L, D) plus input noise of std ``noise``."""
+        c = self.config
+        rng = np.random.default_rng([c["seed"], int(noise * 1e6)])
+        driven = self._teacher_forced(u + noise * rng.standard_normal(u.shape))
+        feats = self._features(driven[:, c["washout"]:]).reshape(-1, self._n_features())
+        targets = u[:, c["washout"] + 1:].reshape(-1, u.shape[-1])
+        gram, cross = feats.T @ feats, feats.T @ targets
+        return {beta: scipy.linalg.solve(gram + beta * np.eye(len(gram)), cross, assume_a="pos").T
+                for beta in c["ridge_grid"]}
+
+    def fit(self, data: TrainingData) -> dict[str, Any]:
+        c = self.config
+        norm = data.normalisation
+        train = data.load("train", c["n_train"])
+        u = norm.normalise_states(train.states)
+        candidates = {(noise, beta): w for noise in c["noise_grid"]
+                      for beta, w in self._readouts(u, noise).items()}
+        scores: dict[str, float] = {}
+        best = next(iter(candidates))
+        if c["n_val"] > 0 and len(candidates) > 1:
+            val = data.load("val", c["n_val"])
+            mask, y_norm = observe_split(val.states, norm, seed=c["seed"])
+            truth = norm.normalise_states(val.states)
+            for key, w_out in candidates.items():
+                err = self._closed_loop(mask, np.nan_to_num(y_norm), w_out) - truth
+                scores[f"noise={key[0]:g},ridge={key[1]:g}"] = float(np.sqrt(np.mean(err**2)))
+            best = min(candidates, key=lambda k: scores[f"noise={k[0]:g},ridge={k[1]:g}"])
+        self.w_out = candidates[best]
+        return {"train_noise": best[0], "ridge": best[1], "val_rmse_norm": scores, "n_train": len(train)}
+
+    def _n_features(self) -> int:
+        n = self.config["units"]
+        return 1 + n + (len(range(0, n, 2)) if self.config["squared_features"] else 0)
+
+    def save(self, directory: Path) -> None:
+        directory.mkdir(parents=True, exist_ok=True)
+        np.savez(directory / "esn.npz", w_out=self.w_out)
+
+    def load(self, directory: Path) -> None:
+        self.w_out = np.load(directory / "esn.npz")["w_out"]
+
+    def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
+        if self.w_out is None:
+            raise RuntimeError("esn: call fit (or load) before reconstruct")
+        y_norm = np.nan_to_num(batch.y_norm)
+        states = self._closed_loop(batch.mask, y_norm, self.w_out)
+        return Reconstruction(states=batch.normalisation.denormalise_states(states))

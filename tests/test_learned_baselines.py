@@ -1,0 +1,153 @@
+"""The learned baselines (csdi, gru-ode, esn) on a smoke-sized Lorenz63 problem: shapes,
+finiteness, determinism under a seed, independence of batch composition, checkpoints, and
+the science each one must get right."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from methods.common.observations import observe_split
+from methods.csdi import CSDI
+from methods.csdi.diffusion import QuadSchedule, random_cond_mask, window_owner, window_starts
+from methods.esn import ESN
+from methods.gru_ode import GRUODE
+from methods.interpolation import LinearInterp
+from pidm_bench.data.cache import trajectories
+from pidm_bench.data.generate import GeneratorSettings
+from pidm_bench.data.normalisation import Normalisation
+from pidm_bench.data.splits import get_split
+from pidm_bench.interface import ObservationBatch, TrainingData
+from pidm_bench.systems import get_system
+
+SYSTEM = get_system("lorenz63")
+METHODS = [CSDI, GRUODE, ESN]
+
+
+class _Split:
+    def __init__(self, states: np.ndarray, params: np.ndarray) -> None:
+        self.states, self.params, self.data_hash = states, params, "test"
+
+    def __len__(self) -> int:
+        return len(self.states)
+
+
+@pytest.fixture(scope="module")
+def problem():
+    """16 training, 4 validation and 6 test-like Lorenz63 trajectories (from the training
+    stream's cache), observed with the benchmark protocol."""
+    trajs = trajectories("lorenz63", get_split("train"), range(26), progress=False)
+    states = np.stack([t.states for t in trajs])
+    params = np.stack([t.params for t in trajs])
+    norm = Normalisation.fit(states[:16], params[:16])
+    splits = {"train": (states[:16], params[:16]), "val": (states[16:20], params[16:20])}
+
+    def loader(split, n):
+        s, p = splits[split]
+        return _Split(s[:n], p[:n])
+
+    data = TrainingData(system=SYSTEM, normalisation=norm, loader=loader)
+    truth = states[20:]
+    mask, y_norm = observe_split(truth, norm, seed=7)
+    batch = ObservationBatch(
+        system=SYSTEM, times=GeneratorSettings().kept_times, mask=mask,
+        y=norm.denormalise_states(y_norm), y_norm=y_norm, noise_std=0.05 * norm.state_scale,
+        noise_std_norm=0.05, normalisation=norm, seeds=np.arange(len(truth)) + 100,
+    )
+    return data, batch, truth
+
+
+def _subset(batch: ObservationBatch, idx: list[int]) -> ObservationBatch:
+    return ObservationBatch(
+        system=batch.system, times=batch.times, mask=batch.mask[idx], y=batch.y[idx],
+        y_norm=batch.y_norm[idx], noise_std=batch.noise_std, noise_std_norm=batch.noise_std_norm,
+        normalisation=batch.normalisation, seeds=batch.seeds[idx],
+    )
+
+
+def _rmse(x: np.ndarray, truth: np.ndarray) -> float:
+    return float(np.mean(np.sqrt(np.mean((x - truth) ** 2, axis=(1, 2)))))
+
+
+@pytest.fixture(scope="module")
+def fitted(problem):
+    data, _, _ = problem
+    models = {}
+    for cls in METHODS:
+        m = cls(SYSTEM, cls.default_config("smoke", SYSTEM))
+        m.fit(data)
+        models[cls.name] = m
+    return models
+
+
+@pytest.mark.parametrize("name", [c.name for c in METHODS])
+def test_finite_output_of_the_right_shape(problem, fitted, name):
+    _, batch, truth = problem
+    rec = fitted[name].reconstruct(batch)
+    assert rec.states.shape == truth.shape
+    assert np.all(np.isfinite(rec.states))
+    if fitted[name].capabilities.probabilistic:
+        n_samples = fitted[name].config["n_samples"]
+        assert rec.samples.shape == (len(truth), n_samples) + truth.shape[1:]
+        assert np.all(np.isfinite(rec.samples))
+
+
+@pytest.mark.parametrize("name", [c.name for c in METHODS])
+def test_deterministic_and_independent_of_the_batch(problem, fitted, name):
+    _, batch, _ = problem
+    method = fitted[name]
+    first = method.reconstruct(batch).states
+    np.testing.assert_array_equal(first, method.reconstruct(batch).states)
+    alone = method.reconstruct(_subset(batch, [2])).states
+    np.testing.assert_allclose(alone[0], first[2], rtol=1e-4, atol=1e-4)
+
+
+@pytest.mark.parametrize("cls", METHODS)
+def test_checkpoint_round_trip(problem, fitted, cls, tmp_path):
+    _, batch, _ = problem
+    fitted[cls.name].save(tmp_path)
+    fresh = cls(SYSTEM, cls.default_config("smoke", SYSTEM))
+    fresh.load(tmp_path)
+    sub = _subset(batch, [0])
+    np.testing.assert_allclose(fresh.reconstruct(sub).states, fitted[cls.name].reconstruct(sub).states,
+                               rtol=1e-6, atol=1e-6)
+
+
+def test_csdi_keeps_the_observations_and_samples_differ(problem, fitted):
+    _, batch, _ = problem
+    rec = fitted["csdi"].reconstruct(_subset(batch, [0, 1]))
+    observed = batch.mask[:2]
+    np.testing.assert_allclose(rec.states[observed], batch.y[:2][observed], rtol=1e-5, atol=1e-4)
+    spread = rec.samples[:, :, ~observed[0]].std(axis=1)
+    assert spread.mean() > 0
+
+
+def test_csdi_schedule_masks_and_windows():
+    sched = QuadSchedule(1e-4, 0.5, 50)
+    assert sched.betas[0].item() == pytest.approx(1e-4, rel=1e-4)
+    assert sched.betas[-1].item() == pytest.approx(0.5, rel=1e-5)
+    mask = random_cond_mask((4000, 3, 10), torch.Generator().manual_seed(0))
+    shares = mask.float().mean(dim=(1, 2))
+    assert 0.45 < shares.mean().item() < 0.55  # hidden share uniform in [0, 1]
+    assert shares.min().item() < 0.05 and shares.max().item() > 0.95
+    starts = window_starts(1000, 100, 75)
+    owner, pos = window_owner(1000, 100, starts)
+    assert starts[-1] == 900 and np.all((pos >= 0) & (pos < 100))
+    np.testing.assert_array_equal(starts[owner] + pos, np.arange(1000))
+
+
+def test_gru_ode_learns_from_the_observations(problem):
+    data, _, _ = problem
+    m = GRUODE(SYSTEM, {**GRUODE.default_config("smoke", SYSTEM), "epochs": 6, "patience": 6})
+    history = m.fit(data)["history"]
+    assert history[-1]["val_loss"] < history[0]["val_loss"]
+
+
+def test_esn_beats_linear_interpolation(problem):
+    data, batch, truth = problem
+    config = {**ESN.default_config("cpu", SYSTEM), "n_train": 16, "n_val": 4}
+    esn = ESN(SYSTEM, config)
+    esn.fit(data)
+    linear = LinearInterp(SYSTEM, {}).reconstruct(batch).states
+    assert _rmse(esn.reconstruct(batch).states, truth) < _rmse(linear, truth)
