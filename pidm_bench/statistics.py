@@ -37,26 +37,24 @@ def summarise(values: np.ndarray, confidence: float = 0.95, resamples: int = 999
     std = float(np.std(x, ddof=1)) if n > 1 else float("nan")
     low = high = float(np.mean(x))
     if n > 1 and np.ptp(x) > 0:
-        ci = stats.bootstrap(
-            (x,),
-            np.mean,
-            confidence_level=confidence,
-            n_resamples=resamples,
-            method="BCa",
-            random_state=np.random.default_rng(seed),
-        ).confidence_interval
-        low, high = float(ci.low), float(ci.high)
-        if not (np.isfinite(low) and np.isfinite(high)):
-            ci = stats.bootstrap(
-                (x,),
-                np.mean,
-                confidence_level=confidence,
-                n_resamples=resamples,
-                method="percentile",
-                random_state=np.random.default_rng(seed),
-            ).confidence_interval
-            low, high = float(ci.low), float(ci.high)
+        low, high = _bootstrap_ci(x, confidence, resamples, seed, "BCa")
+        if not (np.isfinite(low) and np.isfinite(high)):  # BCa undefined: fall back
+            low, high = _bootstrap_ci(x, confidence, resamples, seed, "percentile")
     return Summary(n, float(np.mean(x)), std, float(np.median(x)), float(stats.iqr(x)), low, high)
+
+
+def _bootstrap_ci(
+    x: np.ndarray, confidence: float, resamples: int, seed: int, method: str
+) -> tuple[float, float]:
+    ci = stats.bootstrap(
+        (x,),
+        np.mean,
+        confidence_level=confidence,
+        n_resamples=resamples,
+        method=method,
+        random_state=np.random.default_rng(seed),
+    ).confidence_interval
+    return float(ci.low), float(ci.high)
 
 
 def wilcoxon_paired(a: np.ndarray, b: np.ndarray) -> float:

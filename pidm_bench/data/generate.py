@@ -65,14 +65,17 @@ def simulate(
     t_eval = np.arange(n) * settings.dt
     p = np.asarray(params, dtype=float)
     solver = system.solver
-    escape = 1e3 * system.amplitude_bound
+    t_kept = settings.transient_steps * settings.dt
+    bound = system.amplitude_bound
 
-    def escaped(_t: float, x: np.ndarray) -> float:
-        # Stops a blow-up early (it would be rejected anyway) instead of letting the
-        # solver grind through it; far above the bound so the paper's rule still decides.
-        return escape - float(np.max(np.abs(x)))
+    def out_of_bounds(t: float, x: np.ndarray) -> float:
+        # Ends a doomed integration early instead of letting the solver grind through a
+        # blow-up (stiff as |x| grows): past the transient at the paper's bound (the same
+        # rejection, only sooner), during it at five times the bound, which no orbit of
+        # these systems that returns within the bound reaches.
+        return (bound if t >= t_kept else 5.0 * bound) - float(np.max(np.abs(x)))
 
-    escaped.terminal = True
+    out_of_bounds.terminal = True
     try:
         with np.errstate(all="ignore"):
             sol = solve_ivp(
@@ -84,12 +87,12 @@ def simulate(
                 rtol=solver.rtol,
                 atol=solver.atol,
                 max_step=solver.max_step,
-                events=escaped,
+                events=out_of_bounds,
             )
     except (ValueError, ArithmeticError) as exc:  # a solver that breaks on overflow
         return None, f"solver_error:{type(exc).__name__}"
     if sol.status == 1:
-        return None, "escaped"
+        return None, "amplitude_bound" if sol.t[-1] >= t_kept else "escaped"
     if not sol.success or sol.y.shape[1] != n:
         return None, "solver_failure"
     kept = sol.y.T[settings.transient_steps :]
