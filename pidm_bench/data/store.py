@@ -64,7 +64,8 @@ def sha256_file(path: Path) -> str:
 
 
 def write_test_set(path: Path, ts: TestSet, extra_metadata: dict) -> None:
-    """Write ``ts`` to ``path`` (states in float64, zstd with byte-stream-split floats)."""
+    """Write ``ts`` to ``path`` (true states in float32, observations in float64; zstd with
+    byte-stream-split floats)."""
     n, length, _ = ts.states.shape
     columns: dict[str, np.ndarray | pa.Array] = {
         "trial": np.repeat(np.arange(n, dtype=np.int16), length),
@@ -73,7 +74,9 @@ def write_test_set(path: Path, ts: TestSet, extra_metadata: dict) -> None:
     }
     flat_mask = ts.mask.reshape(-1)
     for c, name in enumerate(ts.system.state_names):
-        columns[name] = ts.states[..., c].reshape(-1)
+        # float32 keeps 7 significant digits of the truth, far below any method's error,
+        # and halves the committed files
+        columns[name] = ts.states[..., c].reshape(-1).astype(np.float32)
     columns["observed"] = flat_mask
     for prefix, values in (("obs_", ts.y), ("obs_norm_", ts.y_norm)):
         for c, name in enumerate(ts.system.state_names):
