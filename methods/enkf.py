@@ -72,9 +72,15 @@ def _profiles() -> dict[str, dict[str, Any]]:
     cpu = {**_SHARED, "per_system": per_system}
     # Paper section 6.2 and its code: eps_reg 1e-4, derivative clip 1e6, single RK4 steps,
     # per-step state clip |x| <= 50 on Rabinovich-Fabrikant.
-    paper = {**_SHARED, "regularisation": 1e-4, "derivative_clip": 1e6,
-             "per_system": {**{name: {"substeps": 1} for name in _SUBSTEPS},
-                            "rabinovich_fabrikant": {"substeps": 1, "state_clip": 50.0}}}
+    paper = {
+        **_SHARED,
+        "regularisation": 1e-4,
+        "derivative_clip": 1e6,
+        "per_system": {
+            **{name: {"substeps": 1} for name in _SUBSTEPS},
+            "rabinovich_fabrikant": {"substeps": 1, "state_clip": 50.0},
+        },
+    }
     return {"smoke": smoke, "cpu": cpu, "paper": paper}
 
 
@@ -85,16 +91,18 @@ class _EnsembleMethod(Method):
     version = "1"
     profiles = _profiles()
 
-    def __init__(self, system: System, config: dict[str, Any] | None = None,
-                 device: str = "cpu") -> None:
+    def __init__(self, system: System, config: dict[str, Any] | None = None, device: str = "cpu") -> None:
         super().__init__(system, config, device)
         self.climatology: Climatology | None = None
 
     def fit_identity(self) -> dict[str, Any]:
         # Only the climatology is fitted, and all three methods share it.
         keys = ("climatology_trajectories", "climatology_stride")
-        return {"method": "ensemble-climatology", "version": self.version,
-                "config": {k: self.config[k] for k in keys}}
+        return {
+            "method": "ensemble-climatology",
+            "version": self.version,
+            "config": {k: self.config[k] for k in keys},
+        }
 
     def fit(self, data: TrainingData) -> dict[str, Any]:
         train = data.load("train", self.config["climatology_trajectories"])
@@ -131,8 +139,14 @@ class _EnsembleMethod(Method):
         clip = self.config["state_clip"]
         return x if clip is None else np.clip(x, -clip, clip)
 
-    def _filter(self, batch: ObservationBatch, initial: np.ndarray, forecast: Forecast,
-                rngs: list[np.random.Generator], keep_gains: bool = False) -> FilterResult:
+    def _filter(
+        self,
+        batch: ObservationBatch,
+        initial: np.ndarray,
+        forecast: Forecast,
+        rngs: list[np.random.Generator],
+        keep_gains: bool = False,
+    ) -> FilterResult:
         settings = FilterSettings(
             inflation=self.config["inflation"],
             regularisation=self.config["regularisation"],
@@ -144,8 +158,13 @@ class _EnsembleMethod(Method):
 
     def _diagnostics(self, result: FilterResult) -> list[dict[str, Any]]:
         return [
-            {"member_resets": int(resets), "analyses": int(analyses), "diverged": bool(lost >= 0),
-             "lost_at_step": int(lost) if lost >= 0 else None, "substeps": int(self.config["substeps"])}
+            {
+                "member_resets": int(resets),
+                "analyses": int(analyses),
+                "diverged": bool(lost >= 0),
+                "lost_at_step": int(lost) if lost >= 0 else None,
+                "substeps": int(self.config["substeps"]),
+            }
             for resets, analyses, lost in zip(result.resets, result.analyses, result.lost_at, strict=True)
         ]
 
@@ -205,5 +224,8 @@ class AugmentedEnKF(_EnsembleMethod):
             return np.concatenate([self._propagate(ensemble[..., :dim], params, batch.dt), params], axis=-1)
 
         result = self._filter(batch, initial, forecast, rngs)
-        return Reconstruction(states=result.mean_a[..., :dim], params=result.final[..., dim:].mean(axis=1),
-                              diagnostics=self._diagnostics(result))
+        return Reconstruction(
+            states=result.mean_a[..., :dim],
+            params=result.final[..., dim:].mean(axis=1),
+            diagnostics=self._diagnostics(result),
+        )

@@ -39,8 +39,17 @@ import scipy.sparse.linalg
 from methods.common.observations import observe_split
 from pidm_bench.interface import Capabilities, Method, ObservationBatch, Reconstruction, TrainingData
 
-_SHARED = {"units": 500, "spectral_radius": 0.95, "density": 0.05, "input_scale": 0.1, "leak": 1.0,
-           "washout": 100, "clip": 2.0, "squared_features": True, "seed": 0}
+_SHARED = {
+    "units": 500,
+    "spectral_radius": 0.95,
+    "density": 0.05,
+    "input_scale": 0.1,
+    "leak": 1.0,
+    "washout": 100,
+    "clip": 2.0,
+    "squared_features": True,
+    "seed": 0,
+}
 
 
 class ESN(Method):
@@ -50,10 +59,21 @@ class ESN(Method):
     version = "1"
     capabilities = Capabilities(trainable=True)
     profiles = {
-        "smoke": {**_SHARED, "units": 100, "n_train": 8, "n_val": 4, "noise_grid": [0.0, 0.02],
-                  "ridge_grid": [1e-6, 1e-2]},
-        "cpu": {**_SHARED, "n_train": 50, "n_val": 20, "noise_grid": [0.0, 0.05, 0.1],
-                "ridge_grid": [1e-6, 1e-4, 1e-2, 1.0]},
+        "smoke": {
+            **_SHARED,
+            "units": 100,
+            "n_train": 8,
+            "n_val": 4,
+            "noise_grid": [0.0, 0.02],
+            "ridge_grid": [1e-6, 1e-2],
+        },
+        "cpu": {
+            **_SHARED,
+            "n_train": 50,
+            "n_val": 20,
+            "noise_grid": [0.0, 0.05, 0.1],
+            "ridge_grid": [1e-6, 1e-4, 1e-2, 1.0],
+        },
         "paper": {**_SHARED, "n_train": 50, "n_val": 0, "noise_grid": [0.0], "ridge_grid": [1e-6]},
     }
 
@@ -69,10 +89,17 @@ class ESN(Method):
         rng = np.random.default_rng(c["seed"])
         n, d = c["units"], self.system.state_dim
         w_in = rng.uniform(-c["input_scale"], c["input_scale"], size=(n, d))
-        w = scipy.sparse.random(n, n, density=c["density"], random_state=rng,
-                                data_rvs=lambda k: rng.uniform(-1.0, 1.0, k), format="csr")
-        radius = abs(scipy.sparse.linalg.eigs(w, k=1, which="LM", return_eigenvectors=False,
-                                              v0=np.ones(n))[0])
+        w = scipy.sparse.random(
+            n,
+            n,
+            density=c["density"],
+            random_state=rng,
+            data_rvs=lambda k: rng.uniform(-1.0, 1.0, k),
+            format="csr",
+        )
+        radius = abs(
+            scipy.sparse.linalg.eigs(w, k=1, which="LM", return_eigenvectors=False, v0=np.ones(n))[0]
+        )
         return w_in, (w * (c["spectral_radius"] / radius)).toarray()
 
     def _step(self, r: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -121,19 +148,22 @@ class ESN(Method):
         c = self.config
         rng = np.random.default_rng([c["seed"], int(noise * 1e6)])
         driven = self._teacher_forced(u + noise * rng.standard_normal(u.shape))
-        feats = self._features(driven[:, c["washout"]:]).reshape(-1, self._n_features())
-        targets = u[:, c["washout"] + 1:].reshape(-1, u.shape[-1])
+        feats = self._features(driven[:, c["washout"] :]).reshape(-1, self._n_features())
+        targets = u[:, c["washout"] + 1 :].reshape(-1, u.shape[-1])
         gram, cross = feats.T @ feats, feats.T @ targets
-        return {beta: scipy.linalg.solve(gram + beta * np.eye(len(gram)), cross, assume_a="pos").T
-                for beta in c["ridge_grid"]}
+        return {
+            beta: scipy.linalg.solve(gram + beta * np.eye(len(gram)), cross, assume_a="pos").T
+            for beta in c["ridge_grid"]
+        }
 
     def fit(self, data: TrainingData) -> dict[str, Any]:
         c = self.config
         norm = data.normalisation
         train = data.load("train", c["n_train"])
         u = norm.normalise_states(train.states)
-        candidates = {(noise, beta): w for noise in c["noise_grid"]
-                      for beta, w in self._readouts(u, noise).items()}
+        candidates = {
+            (noise, beta): w for noise in c["noise_grid"] for beta, w in self._readouts(u, noise).items()
+        }
         scores: dict[str, float] = {}
         best = next(iter(candidates))
         if c["n_val"] > 0 and len(candidates) > 1:

@@ -48,8 +48,14 @@ def test_regime_labels_from_the_data():
     from scipy.integrate import solve_ivp
 
     p = np.array(lorenz.canonical_params)
-    sol = solve_ivp(lambda _, x: lorenz.vector_field(x, p), (0, 85), [1.0, 1.0, 20.0],
-                    t_eval=np.arange(1700) * 0.05, rtol=1e-9, atol=1e-9)
+    sol = solve_ivp(
+        lambda _, x: lorenz.vector_field(x, p),
+        (0, 85),
+        [1.0, 1.0, 20.0],
+        t_eval=np.arange(1700) * 0.05,
+        rtol=1e-9,
+        atol=1e-9,
+    )
     assert classify_regime(sol.y.T[700:]) == "chaotic"
 
 

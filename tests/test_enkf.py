@@ -31,11 +31,11 @@ LORENZ = get_system("lorenz63")
 
 # --- published scores -------------------------------------------------------------------
 
+
 def test_stochastic_enkf_reproduces_sakov2012_lorenz63():
     """DAPPER's sakov2012 table: EnKF('PertObs', N=100, infl=1.01) -> rmse.a 0.56 (4 seeds x
     1000 cycles, the length of DAPPER's own run)."""
-    scores = run_twin(sakov2012_lorenz63(cycles=1000), n_members=100, inflation=1.01,
-                      seeds=[0, 1, 2, 3])
+    scores = run_twin(sakov2012_lorenz63(cycles=1000), n_members=100, inflation=1.01, seeds=[0, 1, 2, 3])
     assert scores.lost == 0
     assert abs(scores.analysis - 0.56) < 0.03, scores
 
@@ -43,8 +43,9 @@ def test_stochastic_enkf_reproduces_sakov2012_lorenz63():
 def test_rts_smoother_roughly_halves_filter_error_on_lorenz63():
     """enkf_reference_scores.md: dko 10, R = 2I, N = 20, infl 1.02; square-root filter 0.35
     and RTS smoother 0.17 over every step; the stochastic filter is somewhat higher."""
-    scores = run_twin(lorenz63_smoother_check(cycles=500), n_members=20, inflation=1.02,
-                      seeds=[0, 1], smoother=True)
+    scores = run_twin(
+        lorenz63_smoother_check(cycles=500), n_members=20, inflation=1.02, seeds=[0, 1], smoother=True
+    )
     assert scores.lost == 0
     assert 0.30 < scores.filter_all < 0.45, scores
     assert 0.12 < scores.smoother_all < 0.22, scores
@@ -52,6 +53,7 @@ def test_rts_smoother_roughly_halves_filter_error_on_lorenz63():
 
 
 # --- equivalences (independent of the seed) ----------------------------------------------
+
 
 def _lorenz_forecast(h: float = 0.05):
     params = np.asarray(LORENZ.canonical_params)
@@ -63,10 +65,15 @@ def test_without_observations_the_filter_is_a_pure_ensemble_forecast():
     initial = rng.normal([0.0, 0.0, 25.0], 5.0, size=(2, 8, 3))
     n_steps = 40
     forecast = _lorenz_forecast()
-    result = run_filter(initial, forecast, np.full((2, n_steps, 3), np.nan),
-                        np.zeros((2, n_steps), bool), np.ones(3),
-                        [np.random.default_rng(s) for s in (1, 2)],
-                        FilterSettings(inflation=1.5, keep_gains=True))
+    result = run_filter(
+        initial,
+        forecast,
+        np.full((2, n_steps, 3), np.nan),
+        np.zeros((2, n_steps), bool),
+        np.ones(3),
+        [np.random.default_rng(s) for s in (1, 2)],
+        FilterSettings(inflation=1.5, keep_gains=True),
+    )
     ensemble = initial
     for k in range(n_steps):
         np.testing.assert_array_equal(result.mean_a[:, k], ensemble.mean(axis=1))
@@ -89,8 +96,11 @@ def test_analysis_mean_is_the_kalman_update_with_the_sample_covariance():
         gain = cov[:, :2] @ np.linalg.inv(cov[:2, :2] + np.diag(obs_std[b] ** 2))
         np.testing.assert_allclose(plain[b].mean(axis=0), mean + gain @ (y[b] - mean[:2]), rtol=1e-10)
     np.testing.assert_allclose(inflated.mean(axis=1), plain.mean(axis=1), rtol=1e-12)
-    np.testing.assert_allclose(inflated - inflated.mean(axis=1, keepdims=True),
-                               1.1 * (plain - plain.mean(axis=1, keepdims=True)), rtol=1e-10)
+    np.testing.assert_allclose(
+        inflated - inflated.mean(axis=1, keepdims=True),
+        1.1 * (plain - plain.mean(axis=1, keepdims=True)),
+        rtol=1e-10,
+    )
 
 
 def test_smoother_equals_filter_at_the_last_step():
@@ -105,8 +115,12 @@ def _kalman_rts(model, obs_rows, obs_var, mean0, cov0, y, mask):
     """The exact Kalman filter and RTS smoother of x_{k+1} = M x_k, y_k = H x_k + N(0, R)."""
     n_steps, n = len(mask), len(mean0)
     h, r = np.eye(n)[obs_rows], obs_var * np.eye(len(obs_rows))
-    mf, pf, ma, pa = (np.empty((n_steps, n)), np.empty((n_steps, n, n)),
-                      np.empty((n_steps, n)), np.empty((n_steps, n, n)))
+    mf, pf, ma, pa = (
+        np.empty((n_steps, n)),
+        np.empty((n_steps, n, n)),
+        np.empty((n_steps, n)),
+        np.empty((n_steps, n, n)),
+    )
     mean, cov = mean0, cov0
     for k in range(n_steps):
         if k:
@@ -143,9 +157,15 @@ def test_linear_gaussian_model_matches_kalman_filter_and_rts_smoother():
     mask[3::5] = True
     y = truth[:, :1] + np.sqrt(obs_var) * rng.normal(size=(n_steps, 1))
     initial = [2.0, 0.0] + rng.normal(size=(1, members, 2))
-    result = run_filter(initial, forecast, np.where(mask[:, None], y, np.nan)[None], mask[None],
-                        np.array([np.sqrt(obs_var)]), [np.random.default_rng(5)],
-                        FilterSettings(keep_gains=True))
+    result = run_filter(
+        initial,
+        forecast,
+        np.where(mask[:, None], y, np.nan)[None],
+        mask[None],
+        np.array([np.sqrt(obs_var)]),
+        [np.random.default_rng(5)],
+        FilterSettings(keep_gains=True),
+    )
     ma, ms, pa = _kalman_rts(model, [0], obs_var, np.array([2.0, 0.0]), np.eye(2), y, mask)
     post_std = np.sqrt(np.einsum("kii->ki", pa))
     assert np.max(np.abs(result.mean_a[0] - ma) / post_std) < 0.15
@@ -156,6 +176,7 @@ def test_linear_gaussian_model_matches_kalman_filter_and_rts_smoother():
 
 
 # --- divergence handling -----------------------------------------------------------------
+
 
 def test_blown_up_members_are_reset_and_lost_ensembles_are_flagged():
     """Trial 0 loses one member at step 5 (reset, counted); trial 1 loses every member at
@@ -178,25 +199,26 @@ def test_blown_up_members_are_reset_and_lost_ensembles_are_flagged():
     mask[:, ::4] = True
     y = np.where(mask[..., None], 1.0, np.nan) * np.array([0.0, 1.0, 24.0])
     settings = FilterSettings(inflation=1.02, blowup_bound=5000.0, keep_gains=True)
-    result = run_filter(initial, forecast, y, mask, np.ones(3),
-                        [np.random.default_rng(s) for s in range(3)], settings)
+    result = run_filter(
+        initial, forecast, y, mask, np.ones(3), [np.random.default_rng(s) for s in range(3)], settings
+    )
     assert result.resets.tolist() == [1, 0, 0]
     assert result.lost_at.tolist() == [-1, 8, -1]
     assert np.all(np.isfinite(result.mean_a[[0, 2]]))
     assert np.all(np.isfinite(result.mean_a[1, :8])) and np.all(np.isnan(result.mean_a[1, 8:]))
-    alone = run_filter(initial[2:], base, y[2:], mask[2:], np.ones(3), [np.random.default_rng(2)],
-                       settings)
+    alone = run_filter(initial[2:], base, y[2:], mask[2:], np.ones(3), [np.random.default_rng(2)], settings)
     np.testing.assert_allclose(result.mean_a[2], alone.mean_a[0], rtol=1e-12)
 
 
 # --- the Method wrappers -----------------------------------------------------------------
+
 
 def _lorenz_batch(n_trials: int, n_steps: int, seed: int = 0, oracle: bool = True) -> ObservationBatch:
     """Lorenz-63 trials at dt 0.05 (truth by RK4 in 10 sub-steps from spun-up states), 10%
     of steps observed with noise std 1 in every channel; ``truth`` and ``true_params``
     ride along for scoring."""
     rng = np.random.default_rng(seed)
-    params = np.array([[10.0, 28.0, 8.0 / 3.0], [9.0, 32.0, 2.5], [11.0, 25.0, 3.0]])[:n_trials % 3 or 3]
+    params = np.array([[10.0, 28.0, 8.0 / 3.0], [9.0, 32.0, 2.5], [11.0, 25.0, 3.0]])[: n_trials % 3 or 3]
     params = np.resize(params, (n_trials, 3))
     x = rng.normal([0.0, 0.0, 25.0], 5.0, size=(n_trials, 3))
     for _ in range(200):
@@ -209,9 +231,15 @@ def _lorenz_batch(n_trials: int, n_steps: int, seed: int = 0, oracle: bool = Tru
     y = np.where(mask[..., None], truth + rng.normal(size=truth.shape), np.nan)
     norm = Normalisation.fit(truth, params)
     batch = ObservationBatch(
-        system=LORENZ, times=np.arange(n_steps) * 0.05, mask=mask, y=y,
-        y_norm=norm.normalise_states(y), noise_std=np.ones(3), noise_std_norm=0.05,
-        normalisation=norm, seeds=np.arange(n_trials) + 100 + seed,
+        system=LORENZ,
+        times=np.arange(n_steps) * 0.05,
+        mask=mask,
+        y=y,
+        y_norm=norm.normalise_states(y),
+        noise_std=np.ones(3),
+        noise_std_norm=0.05,
+        normalisation=norm,
+        seeds=np.arange(n_trials) + 100 + seed,
         true_params=params if oracle else None,
     )
     batch.truth = truth  # only for the tests' scoring
@@ -235,8 +263,11 @@ def _training_states() -> np.ndarray:
 
 
 def _climatology_data() -> TrainingData:
-    return TrainingData(system=LORENZ, normalisation=Normalisation.fit(_training_states(), np.ones((6, 3))),
-                        loader=lambda split, n: _Split(_training_states()[:n]))
+    return TrainingData(
+        system=LORENZ,
+        normalisation=Normalisation.fit(_training_states(), np.ones((6, 3))),
+        loader=lambda split, n: _Split(_training_states()[:n]),
+    )
 
 
 def _fitted(cls, batch: ObservationBatch, profile: str = "smoke", **overrides):
@@ -263,8 +294,12 @@ def test_filter_and_smoother_track_lorenz63_and_are_deterministic_and_batch_inde
     any filter lose the track for a while), the smoother better still; the same seeds give
     the same output, and a trial alone gives what it gives inside a batch."""
     batch = _lorenz_batch(n_trials=3, n_steps=400)
-    interp = np.stack([np.stack([np.interp(batch.times, batch.times[m], obs[m, c]) for c in range(3)],
-                                axis=-1) for m, obs in zip(batch.mask, batch.y, strict=True)])
+    interp = np.stack(
+        [
+            np.stack([np.interp(batch.times, batch.times[m], obs[m, c]) for c in range(3)], axis=-1)
+            for m, obs in zip(batch.mask, batch.y, strict=True)
+        ]
+    )
     floor = _rmse(interp, batch.truth)
     scores = {}
     for cls in (EnKF, EnKS):
@@ -314,8 +349,10 @@ def test_fit_save_load_round_trip_and_shared_climatology(tmp_path):
     restored = EnKF(LORENZ, method.config)
     restored.load(tmp_path)
     np.testing.assert_array_equal(restored.climatology.states, method.climatology.states)
-    identities = {str(cls(LORENZ, cls.default_config("cpu", LORENZ)).fit_identity())
-                  for cls in (EnKF, EnKS, AugmentedEnKF)}
+    identities = {
+        str(cls(LORENZ, cls.default_config("cpu", LORENZ)).fit_identity())
+        for cls in (EnKF, EnKS, AugmentedEnKF)
+    }
     assert len(identities) == 1
     with pytest.raises(RuntimeError, match="fit"):
         EnKF(LORENZ).reconstruct(_lorenz_batch(1, 10))
@@ -323,8 +360,14 @@ def test_fit_save_load_round_trip_and_shared_climatology(tmp_path):
 
 def _select(batch: ObservationBatch, idx: list[int]) -> ObservationBatch:
     return ObservationBatch(
-        system=batch.system, times=batch.times, mask=batch.mask[idx], y=batch.y[idx],
-        y_norm=batch.y_norm[idx], noise_std=batch.noise_std, noise_std_norm=batch.noise_std_norm,
-        normalisation=batch.normalisation, seeds=batch.seeds[idx],
+        system=batch.system,
+        times=batch.times,
+        mask=batch.mask[idx],
+        y=batch.y[idx],
+        y_norm=batch.y_norm[idx],
+        noise_std=batch.noise_std,
+        noise_std_norm=batch.noise_std_norm,
+        normalisation=batch.normalisation,
+        seeds=batch.seeds[idx],
         true_params=None if batch.true_params is None else batch.true_params[idx],
     )

@@ -21,8 +21,15 @@ def _states(system, n=5, seed=0):
     box = np.asarray(system.initial_box)
     p = np.asarray(system.canonical_params)
     x0 = rng.uniform(box[:, 0], box[:, 1])
-    sol = solve_ivp(lambda t, x: system.vector_field(x, p), (0, 5), x0, t_eval=np.linspace(1, 5, n),
-                    rtol=1e-8, atol=1e-10, max_step=0.01)
+    sol = solve_ivp(
+        lambda t, x: system.vector_field(x, p),
+        (0, 5),
+        x0,
+        t_eval=np.linspace(1, 5, n),
+        rtol=1e-8,
+        atol=1e-10,
+        max_step=0.01,
+    )
     return sol.y.T, p
 
 
@@ -55,8 +62,9 @@ def test_torch_matches_numpy_batched_over_trajectories_and_times(name):
     ref = dp5_step(system, x, params, 0.05)
     out64 = dp5_step(system, torch.tensor(x), torch.tensor(params), 0.05)
     assert np.max(np.abs(out64.numpy() - ref)) < 1e-13 * max(1.0, np.abs(x).max())
-    out32 = dp5_step(system, torch.tensor(x, dtype=torch.float32), torch.tensor(params, dtype=torch.float32),
-                     0.05)
+    out32 = dp5_step(
+        system, torch.tensor(x, dtype=torch.float32), torch.tensor(params, dtype=torch.float32), 0.05
+    )
     assert out32.dtype == torch.float32
     np.testing.assert_allclose(out32.numpy(), ref, rtol=1e-4, atol=1e-4 * np.abs(ref).max())
 

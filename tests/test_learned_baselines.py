@@ -51,18 +51,30 @@ def problem():
     truth = states[20:]
     mask, y_norm = observe_split(truth, norm, seed=7)
     batch = ObservationBatch(
-        system=SYSTEM, times=GeneratorSettings().kept_times, mask=mask,
-        y=norm.denormalise_states(y_norm), y_norm=y_norm, noise_std=0.05 * norm.state_scale,
-        noise_std_norm=0.05, normalisation=norm, seeds=np.arange(len(truth)) + 100,
+        system=SYSTEM,
+        times=GeneratorSettings().kept_times,
+        mask=mask,
+        y=norm.denormalise_states(y_norm),
+        y_norm=y_norm,
+        noise_std=0.05 * norm.state_scale,
+        noise_std_norm=0.05,
+        normalisation=norm,
+        seeds=np.arange(len(truth)) + 100,
     )
     return data, batch, truth
 
 
 def _subset(batch: ObservationBatch, idx: list[int]) -> ObservationBatch:
     return ObservationBatch(
-        system=batch.system, times=batch.times, mask=batch.mask[idx], y=batch.y[idx],
-        y_norm=batch.y_norm[idx], noise_std=batch.noise_std, noise_std_norm=batch.noise_std_norm,
-        normalisation=batch.normalisation, seeds=batch.seeds[idx],
+        system=batch.system,
+        times=batch.times,
+        mask=batch.mask[idx],
+        y=batch.y[idx],
+        y_norm=batch.y_norm[idx],
+        noise_std=batch.noise_std,
+        noise_std_norm=batch.noise_std_norm,
+        normalisation=batch.normalisation,
+        seeds=batch.seeds[idx],
     )
 
 
@@ -110,8 +122,9 @@ def test_checkpoint_round_trip(problem, fitted, cls, tmp_path):
     fresh = cls(SYSTEM, cls.default_config("smoke", SYSTEM))
     fresh.load(tmp_path)
     sub = _subset(batch, [0])
-    np.testing.assert_allclose(fresh.reconstruct(sub).states, fitted[cls.name].reconstruct(sub).states,
-                               rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(
+        fresh.reconstruct(sub).states, fitted[cls.name].reconstruct(sub).states, rtol=1e-6, atol=1e-6
+    )
 
 
 def test_csdi_keeps_the_observations_and_samples_differ(problem, fitted):
@@ -144,8 +157,11 @@ def test_gru_ode_learns_from_the_observations(problem):
     assert history[-1]["val_loss"] < history[0]["val_loss"]
 
 
-@pytest.mark.xfail(strict=True, reason="known gap (issue 6 open): on this 16-trajectory smoke problem the "
-                   "ESN's closed loop (RMSE 5.97) does not yet beat linear-interp (5.69)")
+@pytest.mark.xfail(
+    strict=True,
+    reason="known gap (issue 6 open): on this 16-trajectory smoke problem the "
+    "ESN's closed loop (RMSE 5.97) does not yet beat linear-interp (5.69)",
+)
 def test_esn_beats_linear_interpolation(problem):
     data, batch, truth = problem
     config = {**ESN.default_config("cpu", SYSTEM), "n_train": 16, "n_val": 4}

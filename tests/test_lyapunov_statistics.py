@@ -13,8 +13,15 @@ from pidm_bench.systems import get_system
 def _lorenz(params, n, x0=(1.0, 1.0, 20.0)):
     system = get_system("lorenz63")
     t = np.arange(n + 400) * 0.05
-    sol = solve_ivp(lambda _, x: system.vector_field(x, np.asarray(params)), (0, t[-1]), x0, t_eval=t,
-                    method="DOP853", rtol=1e-9, atol=1e-9)
+    sol = solve_ivp(
+        lambda _, x: system.vector_field(x, np.asarray(params)),
+        (0, t[-1]),
+        x0,
+        t_eval=t,
+        method="DOP853",
+        rtol=1e-9,
+        atol=1e-9,
+    )
     return system, sol.y.T[400:]
 
 
@@ -41,8 +48,9 @@ def test_summary_agrees_with_numpy_and_scipy():
     assert s.n == 30
     assert s.mean == pytest.approx(np.mean(x)) and s.std == pytest.approx(np.std(x, ddof=1))
     assert s.median == pytest.approx(np.median(x)) and s.iqr == pytest.approx(stats.iqr(x))
-    ref = stats.bootstrap((x,), np.mean, n_resamples=9999, method="BCa",
-                          random_state=np.random.default_rng(0)).confidence_interval
+    ref = stats.bootstrap(
+        (x,), np.mean, n_resamples=9999, method="BCa", random_state=np.random.default_rng(0)
+    ).confidence_interval
     assert (s.ci_low, s.ci_high) == pytest.approx((ref.low, ref.high))
     assert s.ci_low < s.mean < s.ci_high
 

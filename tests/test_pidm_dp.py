@@ -45,8 +45,17 @@ def data() -> TrainingData:
 
     def loader(split: str, n: int | None) -> TrainingSet:
         s, p = _load(split, n or N_TRAIN)
-        return TrainingSet(SYSTEM, split, s, p, GeneratorSettings().kept_times, np.array(["?"] * len(s)),
-                           norm, "test", "test")
+        return TrainingSet(
+            SYSTEM,
+            split,
+            s,
+            p,
+            GeneratorSettings().kept_times,
+            np.array(["?"] * len(s)),
+            norm,
+            "test",
+            "test",
+        )
 
     return TrainingData(SYSTEM, norm, loader)
 
@@ -58,10 +67,15 @@ def observed(data: TrainingData) -> tuple[ObservationBatch, np.ndarray]:
     proto = get_protocol("obs10-noise05")
     drawn = [proto.observe(s, data.normalisation, seed=100 + i) for i, s in enumerate(states)]
     batch = ObservationBatch(
-        system=SYSTEM, times=GeneratorSettings().kept_times, mask=np.stack([d[0] for d in drawn]),
-        y=np.stack([d[2] for d in drawn]), y_norm=np.stack([d[1] for d in drawn]),
-        noise_std=proto.physical_noise_std(data.normalisation), noise_std_norm=proto.noise_std,
-        normalisation=data.normalisation, seeds=np.array([method_seed(100 + i) for i in range(N_TRIALS)]),
+        system=SYSTEM,
+        times=GeneratorSettings().kept_times,
+        mask=np.stack([d[0] for d in drawn]),
+        y=np.stack([d[2] for d in drawn]),
+        y_norm=np.stack([d[1] for d in drawn]),
+        noise_std=proto.physical_noise_std(data.normalisation),
+        noise_std_norm=proto.noise_std,
+        normalisation=data.normalisation,
+        seeds=np.array([method_seed(100 + i) for i in range(N_TRIALS)]),
     )
     return batch, states
 
@@ -81,8 +95,17 @@ def _variant(cls: type[PIDMDP], trained: PIDMDP, **overrides) -> PIDMDP:
 
 
 def _subset(batch: ObservationBatch, idx: list[int]) -> ObservationBatch:
-    return ObservationBatch(batch.system, batch.times, batch.mask[idx], batch.y[idx], batch.y_norm[idx],
-                            batch.noise_std, batch.noise_std_norm, batch.normalisation, batch.seeds[idx])
+    return ObservationBatch(
+        batch.system,
+        batch.times,
+        batch.mask[idx],
+        batch.y[idx],
+        batch.y_norm[idx],
+        batch.noise_std,
+        batch.noise_std_norm,
+        batch.normalisation,
+        batch.seeds[idx],
+    )
 
 
 def test_paper_network_has_about_2_9m_parameters():
@@ -159,8 +182,11 @@ def test_injected_nan_and_exception_fall_back_and_are_counted(trained, observed)
     batch, _ = observed
 
     def nan_in_trial_0(step: int, total: torch.Tensor) -> torch.Tensor:
-        return torch.where(torch.arange(len(total)) == 0, torch.full_like(total, float("nan")), total) \
-            if step == 2 else total
+        return (
+            torch.where(torch.arange(len(total)) == 0, torch.full_like(total, float("nan")), total)
+            if step == 2
+            else total
+        )
 
     def raise_at_step_3(step: int, total: torch.Tensor) -> torch.Tensor:
         if step == 3:
@@ -185,15 +211,18 @@ def test_a_trial_does_not_depend_on_its_batch(observed):
     sampler = GuidedSampler(net, Schedule(), SamplerSettings(kind="strided", steps=6, lambda_base=2.0))
     runs = []
     for idx in ([0, 1], [1]):
-        loss = GuidanceLoss.from_observations(SYSTEM, batch.normalisation, batch.dt, batch.y_norm[idx],
-                                              batch.mask[idx], dtype=torch.float64)
+        loss = GuidanceLoss.from_observations(
+            SYSTEM, batch.normalisation, batch.dt, batch.y_norm[idx], batch.mask[idx], dtype=torch.float64
+        )
         runs.append(sampler.sample((6, 1000), [torch_generator(s) for s in batch.seeds[idx]], loss).x0)
     torch.testing.assert_close(runs[0][1], runs[1][0], rtol=1e-7, atol=1e-7)
 
 
 def test_variants_share_one_network_and_lambda_base_overrides():
-    ids = {cls.name: cls(SYSTEM, cls.default_config("cpu", SYSTEM)).fit_identity()
-           for cls in (PIDMDP, PureAI, DDPMPrior)}
+    ids = {
+        cls.name: cls(SYSTEM, cls.default_config("cpu", SYSTEM)).fit_identity()
+        for cls in (PIDMDP, PureAI, DDPMPrior)
+    }
     assert ids["pidm-dp"] == ids["pure-ai"] == ids["ddpm-prior"]
     assert set(ids["pidm-dp"]["config"]) == set(TRAINING_KEYS)
     assert PureAI.default_config("cpu", SYSTEM)["lambda_base"] == 0.0

@@ -23,8 +23,16 @@ EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "plugin"
 
 
 def _spec(results_dir, method="linear-interp", **kw):
-    return RunSpec(method=method, systems=["lorenz63"], splits=["id"], trials=4, profile="smoke",
-                   results_dir=results_dir, progress=False, **kw)
+    return RunSpec(
+        method=method,
+        systems=["lorenz63"],
+        splits=["id"],
+        trials=4,
+        profile="smoke",
+        results_dir=results_dir,
+        progress=False,
+        **kw,
+    )
 
 
 def test_records_carry_metrics_and_provenance_and_reruns_skip(results_dir):
@@ -102,16 +110,36 @@ def test_failing_and_diverging_trials_are_recorded_and_the_run_goes_on(results_d
 def plugin_path(tmp_path_factory):
     """The example plugin installed with pip into a folder of its own (no global change)."""
     target = tmp_path_factory.mktemp("plugin")
-    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation",
-                    "--target", str(target), str(EXAMPLE)], check=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--no-deps",
+            "--no-build-isolation",
+            "--target",
+            str(target),
+            str(EXAMPLE),
+        ],
+        check=True,
+    )
     return target
 
 
 def _cli(args, plugin_path, results_dir, **kw):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(plugin_path), os.environ.get("PYTHONPATH", "")])}
-    return subprocess.Popen([sys.executable, "-m", "pidm_bench.cli", *args, "--results", str(results_dir)]
-                            if args[0] == "run" else [sys.executable, "-m", "pidm_bench.cli", *args],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+    return subprocess.Popen(
+        [sys.executable, "-m", "pidm_bench.cli", *args, "--results", str(results_dir)]
+        if args[0] == "run"
+        else [sys.executable, "-m", "pidm_bench.cli", *args],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kw,
+    )
 
 
 def test_a_pip_installed_plugin_is_listed_checked_and_run(plugin_path, results_dir):
@@ -121,26 +149,43 @@ def test_a_pip_installed_plugin_is_listed_checked_and_run(plugin_path, results_d
     out, err = check.communicate(timeout=300)
     assert check.returncode == 0, out + err
     assert "conforms" in out
-    proc = _cli(["run", "--method", "hold-last", "--system", "rossler", "--split", "id", "--trials", "2",
-                 "--quiet"], plugin_path, results_dir)
+    proc = _cli(
+        ["run", "--method", "hold-last", "--system", "rossler", "--split", "id", "--trials", "2", "--quiet"],
+        plugin_path,
+        results_dir,
+    )
     proc.communicate(timeout=300)
     assert proc.returncode == 0
     assert len(load_records(results_dir, "cpu")) == 2
 
 
 def test_a_killed_run_resumes_without_losing_or_duplicating_a_trial(plugin_path, results_dir):
-    args = ["run", "--method", "hold-last", "--system", "rossler", "--split", "id", "--trials", "12",
-            "--batch-size", "1", "--set", "delay_s=0.4", "--quiet"]
+    args = [
+        "run",
+        "--method",
+        "hold-last",
+        "--system",
+        "rossler",
+        "--split",
+        "id",
+        "--trials",
+        "12",
+        "--batch-size",
+        "1",
+        "--set",
+        "delay_s=0.4",
+        "--quiet",
+    ]
     proc = _cli(args, plugin_path, results_dir)
     files = lambda: list(results_dir.glob("cpu/hold-last/*.jsonl"))  # noqa: E731
     deadline = time.time() + 240
     while time.time() < deadline:
-        if files() and sum(1 for _ in open(files()[0])) >= 3:
+        if files() and len(files()[0].read_text().splitlines()) >= 3:
             break
         time.sleep(0.2)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    before = [json.loads(line) for line in open(files()[0]) if line.strip().endswith("}")]
+    before = [json.loads(line) for line in files()[0].read_text().splitlines() if line.strip().endswith("}")]
     assert 3 <= len(before) < 12
     resumed = _cli(args, plugin_path, results_dir)
     resumed.communicate(timeout=300)
@@ -152,10 +197,17 @@ def test_a_killed_run_resumes_without_losing_or_duplicating_a_trial(plugin_path,
 
 
 def test_cli_errors_are_one_line(results_dir):
-    for args in (["run", "--method", "nope"], ["run", "--method", "linear-interp", "--system", "nope"],
-                 ["run", "--method", "linear-interp", "--split", "test"]):
-        proc = subprocess.run([sys.executable, "-m", "pidm_bench.cli", *args, "--results", str(results_dir)],
-                              capture_output=True, text=True, timeout=120)
+    for args in (
+        ["run", "--method", "nope"],
+        ["run", "--method", "linear-interp", "--system", "nope"],
+        ["run", "--method", "linear-interp", "--split", "test"],
+    ):
+        proc = subprocess.run(
+            [sys.executable, "-m", "pidm_bench.cli", *args, "--results", str(results_dir)],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         assert proc.returncode == 2
         assert proc.stderr.count("\n") == 1 and "valid" in proc.stderr
 
@@ -184,16 +236,22 @@ def test_a_hanging_trial_times_out_and_the_run_goes_on(results_dir, monkeypatch)
 
 
 def test_systems_fan_out_to_local_processes(results_dir):
-    spec = RunSpec(method="linear-interp", systems=["lorenz63", "rossler"], splits=["ood"], trials=2,
-                   profile="smoke", results_dir=results_dir, progress=False)
+    spec = RunSpec(
+        method="linear-interp",
+        systems=["lorenz63", "rossler"],
+        splits=["ood"],
+        trials=2,
+        profile="smoke",
+        results_dir=results_dir,
+        progress=False,
+    )
     counts = run(spec, workers=2)
     assert counts == {"lorenz63": {"skipped": 0, "ok": 2}, "rossler": {"skipped": 0, "ok": 2}}
     assert len(load_records(results_dir)) == 4
 
 
 def test_listing_methods_does_not_import_torch():
-    code = ("import sys; from pidm_bench.cli import main; main(['list']); "
-            "print('torch' in sys.modules)")
+    code = "import sys; from pidm_bench.cli import main; main(['list']); print('torch' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300).stdout
     assert out.strip().splitlines()[-1] == "False"
 
@@ -202,12 +260,15 @@ def test_a_plugin_that_does_not_import_fails_its_trials_and_is_shown(results_dir
     from pidm_bench.registry import PluginError
 
     def broken(self):
-        raise PluginError("method 'ghost' (ghost:Method from ghost-plugin) does not import: "
-                          "ModuleNotFoundError: No module named 'ghost'; fix or reinstall that package")
+        raise PluginError(
+            "method 'ghost' (ghost:Method from ghost-plugin) does not import: "
+            "ModuleNotFoundError: No module named 'ghost'; fix or reinstall that package"
+        )
 
     monkeypatch.setattr(MethodEntry, "load", broken)
-    monkeypatch.setattr(runner_mod, "get_entry", lambda name: MethodEntry("ghost", "ghost:Method",
-                                                                          "ghost-plugin", "1", None))
+    monkeypatch.setattr(
+        runner_mod, "get_entry", lambda name: MethodEntry("ghost", "ghost:Method", "ghost-plugin", "1", None)
+    )
     counts = run(_spec(results_dir, "ghost"))
     assert counts["lorenz63"]["failed"] == 4
     records = load_records(results_dir)

@@ -10,10 +10,20 @@ from pidm_bench.systems import SYSTEM_NAMES, SYSTEMS, get_system
 
 def test_five_systems_with_paper_dimensions():
     dims = {s.name: (s.state_dim, s.param_dim) for s in SYSTEMS.values()}
-    assert dims == {"lorenz63": (3, 3), "rossler": (3, 3), "hyper5d": (5, 3), "lorenz96": (20, 1),
-                    "rabinovich_fabrikant": (3, 2)}
+    assert dims == {
+        "lorenz63": (3, 3),
+        "rossler": (3, 3),
+        "hyper5d": (5, 3),
+        "lorenz96": (20, 1),
+        "rabinovich_fabrikant": (3, 2),
+    }
     assert {s.name: s.lambda_base for s in SYSTEMS.values()} == {
-        "lorenz63": 2.0, "rossler": 2.0, "hyper5d": 1.5, "lorenz96": 0.1, "rabinovich_fabrikant": 0.5}
+        "lorenz63": 2.0,
+        "rossler": 2.0,
+        "hyper5d": 1.5,
+        "lorenz96": 0.1,
+        "rabinovich_fabrikant": 0.5,
+    }
 
 
 def test_unknown_system_is_one_line_listing_valid_names():
@@ -43,8 +53,9 @@ def test_lorenz_equilibria_are_zeros_of_the_field():
     sigma, rho, beta = system.canonical_params
     c = np.sqrt(beta * (rho - 1))
     for eq in ([0, 0, 0], [c, c, rho - 1], [-c, -c, rho - 1]):
-        np.testing.assert_allclose(system.vector_field(np.array(eq, float), np.array([sigma, rho, beta])),
-                                   0, atol=1e-12)
+        np.testing.assert_allclose(
+            system.vector_field(np.array(eq, float), np.array([sigma, rho, beta])), 0, atol=1e-12
+        )
 
 
 def test_lorenz96_is_the_periodic_ring():

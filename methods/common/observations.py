@@ -10,8 +10,9 @@ from pidm_bench.data.normalisation import Normalisation
 from pidm_bench.data.protocols import DEFAULT_PROTOCOL, get_protocol
 
 
-def observe_split(states: np.ndarray, normalisation: Normalisation, seed: int,
-                  protocol: str = DEFAULT_PROTOCOL) -> tuple[np.ndarray, np.ndarray]:
+def observe_split(
+    states: np.ndarray, normalisation: Normalisation, seed: int, protocol: str = DEFAULT_PROTOCOL
+) -> tuple[np.ndarray, np.ndarray]:
     """Observe every trajectory of ``states`` (N, L, D, physical units) with ``protocol``.
 
     Trajectory ``i`` uses the seed ``SeedSequence([seed, i])``, so a subset observes the

@@ -20,6 +20,14 @@ def torch_generator(seed: int, device: str = "cpu") -> torch.Generator:
     return torch.Generator(device=device).manual_seed(int(seed) % (2**63))
 
 
+def seeded(seed: int, factory: Callable[[], Any]) -> Any:
+    """``factory()`` under a fixed torch seed (a module's initial weights), leaving the global
+    random state as it was."""
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(int(seed))
+        return factory()
+
+
 def sinusoidal_embedding(t: torch.Tensor, dim: int, max_period: float = 10000.0) -> torch.Tensor:
     """Transformer-style sinusoidal embedding of (diffusion) times ``t`` (B,) -> (B, dim)."""
     half = dim // 2

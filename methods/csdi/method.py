@@ -120,16 +120,16 @@ class CSDI(Method):
     }
 
     def __init__(self, system: Any, config: dict[str, Any] | None = None, device: str = "cpu") -> None:
-        import torch
 
+        from methods.common.torch_utils import seeded
         from methods.csdi.diffusion import QuadSchedule
         from methods.csdi.model import CSDINet
 
         super().__init__(system, config, device)
         c = self.config
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(c["seed"])
-            self.net = CSDINet(
+        self.net = seeded(
+            c["seed"],
+            lambda: CSDINet(
                 system.state_dim,
                 c["channels"],
                 c["layers"],
@@ -137,7 +137,8 @@ class CSDI(Method):
                 c["step_emb"],
                 c["time_emb"],
                 c["feature_emb"],
-            ).to(device)
+            ),
+        ).to(device)
         self.schedule = QuadSchedule(c["beta_start"], c["beta_end"], c["steps"], device)
         self.protocol = get_protocol(DEFAULT_PROTOCOL)
 

@@ -9,6 +9,11 @@ from methods.ensemble.filter import FilterResult, FilterSettings, run_filter
 from methods.ensemble.smoother import rts_gain, rts_smooth
 
 __all__ = [
-    "Climatology", "FilterResult", "FilterSettings", "perturbed_obs_analysis", "rts_gain",
-    "rts_smooth", "run_filter",
+    "Climatology",
+    "FilterResult",
+    "FilterSettings",
+    "perturbed_obs_analysis",
+    "rts_gain",
+    "rts_smooth",
+    "run_filter",
 ]

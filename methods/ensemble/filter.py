@@ -88,8 +88,12 @@ def run_filter(
         if observed.size:
             noise = np.stack([rngs[b].standard_normal((n_members, m)) for b in observed])
             ensemble[observed] = perturbed_obs_analysis(
-                ensemble[observed], y[observed, k], obs_std[observed], noise,
-                settings.inflation, settings.regularisation,
+                ensemble[observed],
+                y[observed, k],
+                obs_std[observed],
+                noise,
+                settings.inflation,
+                settings.regularisation,
             )
             mean_a[observed, k] = ensemble[observed].sum(axis=1) / n_members
             analyses[observed] += 1
@@ -97,8 +101,13 @@ def run_filter(
 
 
 def _repair_blown_up(
-    ensemble: np.ndarray, lost_at: np.ndarray, step: int, rngs: Sequence[np.random.Generator],
-    settings: FilterSettings, m: int, resets: np.ndarray,
+    ensemble: np.ndarray,
+    lost_at: np.ndarray,
+    step: int,
+    rngs: Sequence[np.random.Generator],
+    settings: FilterSettings,
+    m: int,
+    resets: np.ndarray,
 ) -> dict[int, np.ndarray]:
     """Replace blown-up members in place (counted in ``resets``); mark trials whose ensemble
     is lost in ``lost_at`` and fill them with NaN. Returns, per repaired trial, the indices
@@ -109,7 +118,8 @@ def _repair_blown_up(
         if np.abs(ensemble[..., :m]).max() <= settings.blowup_bound and np.isfinite(ensemble).all():
             return repaired
         healthy = np.isfinite(ensemble).all(axis=-1) & (
-            np.abs(ensemble[..., :m]).max(axis=-1) <= settings.blowup_bound)
+            np.abs(ensemble[..., :m]).max(axis=-1) <= settings.blowup_bound
+        )
     for b in np.flatnonzero((lost_at < 0) & ~healthy.all(axis=1)):
         good, bad = np.flatnonzero(healthy[b]), np.flatnonzero(~healthy[b])
         if good.size < settings.min_healthy:
@@ -125,8 +135,13 @@ def _repair_blown_up(
     return repaired
 
 
-def _store_gains(out: np.ndarray, previous: np.ndarray, ensemble: np.ndarray,
-                 lost_at: np.ndarray, repaired: dict[int, np.ndarray]) -> None:
+def _store_gains(
+    out: np.ndarray,
+    previous: np.ndarray,
+    ensemble: np.ndarray,
+    lost_at: np.ndarray,
+    repaired: dict[int, np.ndarray],
+) -> None:
     """RTS gains of one step into ``out`` (B, n, n); a repaired trial's gain uses only the
     members that were propagated, not replaced, since only they link the two steps."""
     alive = np.flatnonzero(lost_at < 0)

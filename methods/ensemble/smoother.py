@@ -28,8 +28,7 @@ def rts_gain(analysis: np.ndarray, forecast: np.ndarray) -> np.ndarray:
     return cross @ np.linalg.pinv(forecast_cov, rcond=_PINV_RCOND, hermitian=True)
 
 
-def rts_smooth(mean_a: np.ndarray, mean_f: np.ndarray, gains: np.ndarray,
-               damping: float = 1.0) -> np.ndarray:
+def rts_smooth(mean_a: np.ndarray, mean_f: np.ndarray, gains: np.ndarray, damping: float = 1.0) -> np.ndarray:
     """Smoothed means (B, L, n) from filter analysis means ``mean_a`` (B, L, n), forecast
     means ``mean_f`` (B, L, n) and gains ``gains`` (B, L-1, n, n) (gains[:, k] links step
     k to k+1). ``damping`` < 1 multiplies every gain (the decorrelation factor DAPPER

@@ -54,29 +54,53 @@ def sakov2012_lorenz63(cycles: int) -> TwinSetup:
     X0 ~ N([1.509, -1.531, 25.46], 2I), burn-in 16 time units (64 cycles)."""
     from pidm_bench.systems.lorenz63 import vector_field
 
-    return TwinSetup(vector_field, (10.0, 28.0, 8.0 / 3.0), (1.509, -1.531, 25.46), 2.0,
-                     step=0.25, substeps=25, n_steps=cycles + 1, obs_every=1, obs_var=2.0,
-                     burn_in=64)
+    return TwinSetup(
+        vector_field,
+        (10.0, 28.0, 8.0 / 3.0),
+        (1.509, -1.531, 25.46),
+        2.0,
+        step=0.25,
+        substeps=25,
+        n_steps=cycles + 1,
+        obs_every=1,
+        obs_var=2.0,
+        burn_in=64,
+    )
 
 
 def lorenz63_smoother_check(cycles: int) -> TwinSetup:
     """The smoother setting of enkf_reference_scores.md: dt 0.01, dko 10, R = 2I, every
     model step stored and scored."""
     base = sakov2012_lorenz63(cycles)
-    return TwinSetup(base.field, base.params, base.x0_mean, base.x0_var, step=0.01, substeps=1,
-                     n_steps=cycles * 10 + 1, obs_every=10, obs_var=2.0, burn_in=1600)
+    return TwinSetup(
+        base.field,
+        base.params,
+        base.x0_mean,
+        base.x0_var,
+        step=0.01,
+        substeps=1,
+        n_steps=cycles * 10 + 1,
+        obs_every=10,
+        obs_var=2.0,
+        burn_in=1600,
+    )
 
 
-def run_twin(setup: TwinSetup, n_members: int, inflation: float, seeds: list[int],
-             smoother: bool = False, damping: float = 1.0) -> TwinScores:
+def run_twin(
+    setup: TwinSetup,
+    n_members: int,
+    inflation: float,
+    seeds: list[int],
+    smoother: bool = False,
+    damping: float = 1.0,
+) -> TwinScores:
     """Run one truth, one observation record and one filter (plus smoother) per seed, all
     seeds as one batch."""
     rngs = [np.random.default_rng(s) for s in seeds]
     n_trials, dim = len(seeds), len(setup.x0_mean)
     params = np.asarray(setup.params)
     truth = np.empty((n_trials, setup.n_steps, dim))
-    truth[:, 0] = setup.x0_mean + np.sqrt(setup.x0_var) * np.stack(
-        [r.standard_normal(dim) for r in rngs])
+    truth[:, 0] = setup.x0_mean + np.sqrt(setup.x0_var) * np.stack([r.standard_normal(dim) for r in rngs])
     for k in range(1, setup.n_steps):
         truth[:, k] = rk4_integrate(setup.field, truth[:, k - 1], params, setup.step, setup.substeps)
     mask = np.zeros((n_trials, setup.n_steps), dtype=bool)
@@ -84,24 +108,35 @@ def run_twin(setup: TwinSetup, n_members: int, inflation: float, seeds: list[int
     noise = np.stack([r.standard_normal(truth.shape[1:]) for r in rngs])
     y = np.where(mask[..., None], truth + np.sqrt(setup.obs_var) * noise, np.nan)
     initial = setup.x0_mean + np.sqrt(setup.x0_var) * np.stack(
-        [r.standard_normal((n_members, dim)) for r in rngs])
+        [r.standard_normal((n_members, dim)) for r in rngs]
+    )
 
     def forecast(ensemble: np.ndarray) -> np.ndarray:
         return rk4_integrate(setup.field, ensemble, params, setup.step, setup.substeps)
 
-    result = run_filter(initial, forecast, y, mask, np.full(dim, np.sqrt(setup.obs_var)), rngs,
-                        FilterSettings(inflation=inflation, keep_gains=smoother))
+    result = run_filter(
+        initial,
+        forecast,
+        y,
+        mask,
+        np.full(dim, np.sqrt(setup.obs_var)),
+        rngs,
+        FilterSettings(inflation=inflation, keep_gains=smoother),
+    )
     scored = slice(setup.burn_in, None)
 
     def spatial_rms(estimate: np.ndarray) -> np.ndarray:
         return np.sqrt(np.mean((estimate - truth) ** 2, axis=-1))[:, scored]
 
     per_step = spatial_rms(result.mean_a)
-    per_seed_analysis = np.array([row[m].mean() for row, m in zip(per_step, mask[:, scored],
-                                                                   strict=True)])
+    per_seed_analysis = np.array([row[m].mean() for row, m in zip(per_step, mask[:, scored], strict=True)])
     smoothed = np.nan
     if smoother:
-        smoothed = float(spatial_rms(rts_smooth(result.mean_a, result.mean_f, result.gains,
-                                                damping)).mean())
-    return TwinScores(float(per_seed_analysis.mean()), float(per_step.mean()), smoothed,
-                      per_seed_analysis, int(np.sum(result.lost_at >= 0)))
+        smoothed = float(spatial_rms(rts_smooth(result.mean_a, result.mean_f, result.gains, damping)).mean())
+    return TwinScores(
+        float(per_seed_analysis.mean()),
+        float(per_step.mean()),
+        smoothed,
+        per_seed_analysis,
+        int(np.sum(result.lost_at >= 0)),
+    )

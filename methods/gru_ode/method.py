@@ -92,14 +92,14 @@ class GRUODE(Method):
 
     def __init__(self, system: Any, config: dict[str, Any] | None = None, device: str = "cpu") -> None:
         super().__init__(system, config, device)
-        import torch  # imported here so that listing methods does not load torch
 
+        from methods.common.torch_utils import seeded
         from methods.gru_ode.network import GRUODEBayes
 
         c = self.config
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(c["seed"])
-            self.model = GRUODEBayes(
+        self.model = seeded(
+            c["seed"],
+            lambda: GRUODEBayes(
                 system.state_dim,
                 c["hidden"],
                 c["p_hidden"],
@@ -107,7 +107,8 @@ class GRUODE(Method):
                 dt=0.05,
                 obs_std=c["obs_std"],
                 mixing=c["mixing"],
-            ).to(device)
+            ),
+        ).to(device)
 
     def _tensors(self, mask: np.ndarray, y_norm: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
         import torch
