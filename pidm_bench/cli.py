@@ -140,11 +140,10 @@ def cmd_ablation(args: argparse.Namespace) -> int:
     lambdas = [float(v) for v in args.lambdas.split(",")]
     results = Path(args.results) / "ablation"
     for lam in lambdas:
-        args.set = [*args.set, f"lambda_base={lam}"]
         spec = _spec(args, label=ablation_label(args.method, lam))
+        spec.overrides = {**spec.overrides, "lambda_base": lam}
         spec.results_dir = results
         run(spec, workers=args.workers)
-        args.set = args.set[:-1]
     print(render_ablation(results, args.profile, args.method, lambdas, Path(args.out)))
     return 0
 

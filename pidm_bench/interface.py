@@ -86,6 +86,22 @@ class ObservationBatch:
     def dt(self) -> float:
         return float(self.times[1] - self.times[0])
 
+    def subset(self, indices: list[int]) -> ObservationBatch:
+        """The same observations for trials ``indices`` only (seeds travel with their trials)."""
+        idx = np.asarray(indices, dtype=int)
+        return ObservationBatch(
+            system=self.system,
+            times=self.times,
+            mask=self.mask[idx],
+            y=self.y[idx],
+            y_norm=self.y_norm[idx],
+            noise_std=self.noise_std,
+            noise_std_norm=self.noise_std_norm,
+            normalisation=self.normalisation,
+            seeds=self.seeds[idx],
+            true_params=None if self.true_params is None else self.true_params[idx],
+        )
+
     def __len__(self) -> int:
         return len(self.mask)
 

@@ -308,7 +308,7 @@ def test_filter_and_smoother_track_lorenz63_and_are_deterministic_and_batch_inde
         scores[cls.name] = _rmse(out.states, batch.truth)
         assert np.all(scores[cls.name] < 0.6 * floor), (cls.name, scores[cls.name], floor)
         np.testing.assert_array_equal(method.reconstruct(batch).states, out.states)
-        single = _select(batch, [1])
+        single = batch.subset([1])
         np.testing.assert_allclose(method.reconstruct(single).states[0], out.states[1], rtol=1e-10)
         assert [d["diverged"] for d in out.diagnostics] == [False] * 3
         assert all(d["analyses"] == int(m.sum()) for d, m in zip(out.diagnostics, batch.mask, strict=True))
@@ -356,18 +356,3 @@ def test_fit_save_load_round_trip_and_shared_climatology(tmp_path):
     assert len(identities) == 1
     with pytest.raises(RuntimeError, match="fit"):
         EnKF(LORENZ).reconstruct(_lorenz_batch(1, 10))
-
-
-def _select(batch: ObservationBatch, idx: list[int]) -> ObservationBatch:
-    return ObservationBatch(
-        system=batch.system,
-        times=batch.times,
-        mask=batch.mask[idx],
-        y=batch.y[idx],
-        y_norm=batch.y_norm[idx],
-        noise_std=batch.noise_std,
-        noise_std_norm=batch.noise_std_norm,
-        normalisation=batch.normalisation,
-        seeds=batch.seeds[idx],
-        true_params=None if batch.true_params is None else batch.true_params[idx],
-    )

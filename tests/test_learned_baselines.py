@@ -64,20 +64,6 @@ def problem():
     return data, batch, truth
 
 
-def _subset(batch: ObservationBatch, idx: list[int]) -> ObservationBatch:
-    return ObservationBatch(
-        system=batch.system,
-        times=batch.times,
-        mask=batch.mask[idx],
-        y=batch.y[idx],
-        y_norm=batch.y_norm[idx],
-        noise_std=batch.noise_std,
-        noise_std_norm=batch.noise_std_norm,
-        normalisation=batch.normalisation,
-        seeds=batch.seeds[idx],
-    )
-
-
 def _rmse(x: np.ndarray, truth: np.ndarray) -> float:
     return float(np.mean(np.sqrt(np.mean((x - truth) ** 2, axis=(1, 2)))))
 
@@ -111,7 +97,7 @@ def test_deterministic_and_independent_of_the_batch(problem, fitted, name):
     method = fitted[name]
     first = method.reconstruct(batch).states
     np.testing.assert_array_equal(first, method.reconstruct(batch).states)
-    alone = method.reconstruct(_subset(batch, [2])).states
+    alone = method.reconstruct(batch.subset([2])).states
     np.testing.assert_allclose(alone[0], first[2], rtol=1e-4, atol=1e-4)
 
 
@@ -121,7 +107,7 @@ def test_checkpoint_round_trip(problem, fitted, cls, tmp_path):
     fitted[cls.name].save(tmp_path)
     fresh = cls(SYSTEM, cls.default_config("smoke", SYSTEM))
     fresh.load(tmp_path)
-    sub = _subset(batch, [0])
+    sub = batch.subset([0])
     np.testing.assert_allclose(
         fresh.reconstruct(sub).states, fitted[cls.name].reconstruct(sub).states, rtol=1e-6, atol=1e-6
     )
@@ -129,7 +115,7 @@ def test_checkpoint_round_trip(problem, fitted, cls, tmp_path):
 
 def test_csdi_keeps_the_observations_and_samples_differ(problem, fitted):
     _, batch, _ = problem
-    rec = fitted["csdi"].reconstruct(_subset(batch, [0, 1]))
+    rec = fitted["csdi"].reconstruct(batch.subset([0, 1]))
     observed = batch.mask[:2]
     np.testing.assert_allclose(rec.states[observed], batch.y[:2][observed], rtol=1e-5, atol=1e-4)
     spread = rec.samples[:, :, ~observed[0]].std(axis=1)

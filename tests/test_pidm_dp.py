@@ -94,20 +94,6 @@ def _variant(cls: type[PIDMDP], trained: PIDMDP, **overrides) -> PIDMDP:
     return method
 
 
-def _subset(batch: ObservationBatch, idx: list[int]) -> ObservationBatch:
-    return ObservationBatch(
-        batch.system,
-        batch.times,
-        batch.mask[idx],
-        batch.y[idx],
-        batch.y_norm[idx],
-        batch.noise_std,
-        batch.noise_std_norm,
-        batch.normalisation,
-        batch.seeds[idx],
-    )
-
-
 def test_paper_network_has_about_2_9m_parameters():
     # The paper states ~2.9M; its code (concatenation skips) has 2.93M; additive skips (the text) 2.76M.
     concat = count_parameters(UNet1D(SYSTEM.state_dim + SYSTEM.param_dim, skip="concat"))

@@ -120,7 +120,6 @@ class CSDI(Method):
     }
 
     def __init__(self, system: Any, config: dict[str, Any] | None = None, device: str = "cpu") -> None:
-
         from methods.common.torch_utils import seeded
         from methods.csdi.diffusion import QuadSchedule
         from methods.csdi.model import CSDINet

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pidm_bench.render.aggregate import condition_stats
+from pidm_bench.render.aggregate import condition_row, condition_stats
 from pidm_bench.render.formats import MISSING, fmt, write_table
 from pidm_bench.results import load_records
 from pidm_bench.systems import SYSTEM_NAMES
@@ -26,16 +26,8 @@ def ablation_rows(
     for lam in lambdas:
         row = [fmt(lam, 1)]
         for system in SYSTEM_NAMES:
-            hit = (
-                None
-                if stats is None or stats.empty
-                else stats[
-                    (stats.method == ablation_label(method, lam))
-                    & (stats.system == system)
-                    & (stats.split == "id")
-                ]
-            )
-            row.append(MISSING if hit is None or hit.empty else fmt(hit.iloc[0].rmse_mean))
+            hit = condition_row(stats, ablation_label(method, lam), system, "id")
+            row.append(MISSING if hit is None else fmt(hit.rmse_mean))
         rows.append(row)
     return headers, rows
 

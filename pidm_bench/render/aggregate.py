@@ -80,3 +80,11 @@ def truth_mle(stats: pd.DataFrame, system: str, split: str) -> float:
         return float("nan")
     hit = stats[(stats.system == system) & (stats.split == split)]["mle_truth"].dropna()
     return float(hit.iloc[0]) if len(hit) else float("nan")
+
+
+def condition_row(stats: pd.DataFrame, method: str, system: str, split: str) -> pd.Series | None:
+    """The statistics of one method on one condition, or None where it has no results."""
+    if stats is None or stats.empty:
+        return None
+    hit = stats[(stats.method == method) & (stats.system == system) & (stats.split == split)]
+    return None if hit.empty else hit.iloc[0]

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pidm_bench.render.aggregate import condition_stats, truth_mle
+from pidm_bench.render.aggregate import condition_row, condition_stats, truth_mle
 from pidm_bench.render.formats import MISSING, fmt, write_table
 from pidm_bench.results import load_records
 
@@ -64,10 +64,8 @@ def paper_tables() -> dict:
 
 
 def _ours(stats: pd.DataFrame, method: str, system: str, split: str, column: str) -> float:
-    if stats.empty:
-        return float("nan")
-    hit = stats[(stats.method == method) & (stats.system == system) & (stats.split == split)]
-    return float("nan") if hit.empty else float(hit.iloc[0][column])
+    row = condition_row(stats, method, system, split)
+    return float("nan") if row is None else float(row.get(column, np.nan))
 
 
 def reproduction_rows(records: list[dict]) -> tuple[list[str], list[list[str]]]:

@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 
 from pidm_bench.render.ablation import ablation_rows
-from pidm_bench.render.aggregate import condition_stats, latest, truth_mle
+from pidm_bench.render.aggregate import condition_row, condition_stats, latest, truth_mle
 from pidm_bench.render.formats import MISSING, fmt, mean_std, write_table
 from pidm_bench.results import load_records, records_frame
 from pidm_bench.statistics import significance_label, summarise
@@ -18,11 +18,6 @@ from pidm_bench.systems import SYSTEM_NAMES, get_system
 
 GRAND = ["pidm-dp", "pure-ai", "ddpm-prior", "enkf", "enkf-aug", "enks"]
 SOA = ["pidm-dp", "csdi", "gru-ode", "esn"]
-
-
-def _cell(stats: pd.DataFrame, method: str, system: str, split: str) -> pd.Series | None:
-    hit = stats[(stats.method == method) & (stats.system == system) & (stats.split == split)]
-    return None if hit.empty else hit.iloc[0]
 
 
 def rmse_table(
@@ -38,10 +33,10 @@ def rmse_table(
         for split in ("id", "ood"):
             row = [system, split]
             for m in methods:
-                c = _cell(stats, m, system, split)
+                c = condition_row(stats, m, system, split)
                 row.append(MISSING if c is None else mean_std(c.rmse_mean, c.rmse_std))
             if compared:
-                c = _cell(stats, compared, system, split)
+                c = condition_row(stats, compared, system, split)
                 row.append(MISSING if c is None else significance_label(c.get("p_vs_reference", np.nan)))
             rows.append(row)
     return headers, rows
@@ -57,7 +52,9 @@ def lyapunov_rows(stats: pd.DataFrame, split: str) -> tuple[list[str], list[list
                 system,
                 fmt(truth_mle(stats, system, split), 3),
                 *[
-                    MISSING if (c := _cell(stats, m, system, split)) is None else fmt(c.mle_reconstruction, 3)
+                    MISSING
+                    if (c := condition_row(stats, m, system, split)) is None
+                    else fmt(c.mle_reconstruction, 3)
                     for m in methods
                 ],
             ]
