@@ -36,16 +36,23 @@ from pidm_bench.systems import SYSTEM_NAMES, System, get_system
 L, DT = 1000, 0.05
 
 
-def observe(system: System, states: np.ndarray, params: np.ndarray, normalisation: Normalisation,
-            seed: int = 0) -> ObservationBatch:
+def observe(
+    system: System, states: np.ndarray, params: np.ndarray, normalisation: Normalisation, seed: int = 0
+) -> ObservationBatch:
     """An oracle batch of ``states`` (B, L, D) under the default protocol."""
     protocol = get_protocol(DEFAULT_PROTOCOL)
     drawn = [protocol.observe(x, normalisation, seed + i) for i, x in enumerate(states)]
     return ObservationBatch(
-        system=system, times=np.arange(states.shape[1]) * DT, mask=np.stack([d[0] for d in drawn]),
-        y=np.stack([d[2] for d in drawn]), y_norm=np.stack([d[1] for d in drawn]),
-        noise_std=protocol.physical_noise_std(normalisation), noise_std_norm=protocol.noise_std,
-        normalisation=normalisation, seeds=np.arange(len(states)) + seed, true_params=params,
+        system=system,
+        times=np.arange(states.shape[1]) * DT,
+        mask=np.stack([d[0] for d in drawn]),
+        y=np.stack([d[2] for d in drawn]),
+        y_norm=np.stack([d[1] for d in drawn]),
+        noise_std=protocol.physical_noise_std(normalisation),
+        noise_std_norm=protocol.noise_std,
+        normalisation=normalisation,
+        seeds=np.arange(len(states)) + seed,
+        true_params=params,
     )
 
 
@@ -89,10 +96,12 @@ def time_methods(systems: list[str], trials: int) -> None:
                 resets += sum(d["member_resets"] for d in out.diagnostics)
             # CPU time is what the method costs on a core of its own; wall time on a shared
             # machine is larger by the contention.
-            print(f"{name:21s} {cls.name:8s} {config['members']} members x {L} steps, substeps "
-                  f"{config['substeps']}, batches of {size}: {wall / trials:.4f} s wall, "
-                  f"{cpu / trials:.4f} s CPU per trajectory ({trials} trials, {resets} member resets)",
-                  flush=True)
+            print(
+                f"{name:21s} {cls.name:8s} {config['members']} members x {L} steps, substeps "
+                f"{config['substeps']}, batches of {size}: {wall / trials:.4f} s wall, "
+                f"{cpu / trials:.4f} s CPU per trajectory ({trials} trials, {resets} member resets)",
+                flush=True,
+            )
 
 
 def validate(cycles: int, seeds: int) -> None:
@@ -100,14 +109,20 @@ def validate(cycles: int, seeds: int) -> None:
     for members, inflation, published in ((100, 1.01, 0.56), (10, 1.04, 0.65)):
         t0 = time.perf_counter()
         s = run_twin(sakov2012_lorenz63(cycles), members, inflation, ids)
-        print(f"Sakov 2012 L63 stochastic EnKF N={members} infl={inflation}: rmse.a {s.analysis:.3f} "
-              f"(published {published}; per seed {np.round(s.per_seed_analysis, 3).tolist()}, "
-              f"lost {s.lost}) {cycles} cycles x {seeds} seeds, {time.perf_counter() - t0:.0f} s", flush=True)
+        print(
+            f"Sakov 2012 L63 stochastic EnKF N={members} infl={inflation}: rmse.a {s.analysis:.3f} "
+            f"(published {published}; per seed {np.round(s.per_seed_analysis, 3).tolist()}, "
+            f"lost {s.lost}) {cycles} cycles x {seeds} seeds, {time.perf_counter() - t0:.0f} s",
+            flush=True,
+        )
     for damping in (1.0, 0.99):
         s = run_twin(lorenz63_smoother_check(cycles // 2), 20, 1.02, ids, smoother=True, damping=damping)
-        print(f"L63 dko=10 N=20 infl=1.02, RTS damping {damping}: filter {s.filter_all:.3f}, smoother "
-              f"{s.smoother_all:.3f} over every step (reference, square-root filter: 0.35 and 0.17), "
-              f"lost {s.lost}, {cycles // 2} cycles", flush=True)
+        print(
+            f"L63 dko=10 N=20 infl=1.02, RTS damping {damping}: filter {s.filter_all:.3f}, smoother "
+            f"{s.smoother_all:.3f} over every step (reference, square-root filter: 0.35 and 0.17), "
+            f"lost {s.lost}, {cycles // 2} cycles",
+            flush=True,
+        )
 
 
 def sweep(name: str, substeps: list[int], n_val: int) -> None:
@@ -117,8 +132,10 @@ def sweep(name: str, substeps: list[int], n_val: int) -> None:
     train = load_training_set(name, "train", EnKF.profiles["cpu"]["climatology_trajectories"], progress=False)
     val = load_training_set(name, "val", n_val, progress=False)
     batch = observe(system, val.states, val.params, val.normalisation, seed=1000)
-    print(f"{name}: RK4 stability margin on the training split, max h|lambda| = "
-          f"{DT * _spectral_radius(system, train.states, train.params).max():.3f} (RK4 stable to ~2.8)")
+    print(
+        f"{name}: RK4 stability margin on the training split, max h|lambda| = "
+        f"{DT * _spectral_radius(system, train.states, train.params).max():.3f} (RK4 stable to ~2.8)"
+    )
     for k in substeps:
         for cls in (EnKF, EnKS):
             config = {**cls.default_config("cpu", system), "substeps": k}
@@ -128,11 +145,14 @@ def sweep(name: str, substeps: list[int], n_val: int) -> None:
             out = method.reconstruct(batch)
             elapsed = time.perf_counter() - t0
             err = np.sqrt(np.mean((out.states - val.states) ** 2, axis=(1, 2)))
-            print(f"{name} {cls.name} substeps {k}: val RMSE {np.nanmean(err):.4f} "
-                  f"+- {np.nanstd(err, ddof=1):.4f}, "
-                  f"member resets {sum(d['member_resets'] for d in out.diagnostics)}, lost "
-                  f"{sum(d['diverged'] for d in out.diagnostics)} of {len(err)}, "
-                  f"{elapsed / len(err):.3f} s per trajectory", flush=True)
+            print(
+                f"{name} {cls.name} substeps {k}: val RMSE {np.nanmean(err):.4f} "
+                f"+- {np.nanstd(err, ddof=1):.4f}, "
+                f"member resets {sum(d['member_resets'] for d in out.diagnostics)}, lost "
+                f"{sum(d['diverged'] for d in out.diagnostics)} of {len(err)}, "
+                f"{elapsed / len(err):.3f} s per trajectory",
+                flush=True,
+            )
 
 
 def _spectral_radius(system: System, states: np.ndarray, params: np.ndarray) -> np.ndarray:
@@ -141,23 +161,35 @@ def _spectral_radius(system: System, states: np.ndarray, params: np.ndarray) -> 
     x = states.reshape(-1, states.shape[-1])
     p = np.repeat(params, states.shape[1], axis=0)
     eps, eye = 1e-6, np.eye(x.shape[-1])
-    jac = np.stack([(system.vector_field(x + eps * e, p) - system.vector_field(x - eps * e, p)) / (2 * eps)
-                    for e in eye], axis=-1)
+    jac = np.stack(
+        [
+            (system.vector_field(x + eps * e, p) - system.vector_field(x - eps * e, p)) / (2 * eps)
+            for e in eye
+        ],
+        axis=-1,
+    )
     return np.abs(np.linalg.eigvals(jac)).max(axis=-1)
 
 
 def _select(batch: ObservationBatch, idx: slice) -> ObservationBatch:
     return ObservationBatch(
-        system=batch.system, times=batch.times, mask=batch.mask[idx], y=batch.y[idx],
+        system=batch.system,
+        times=batch.times,
+        mask=batch.mask[idx],
+        y=batch.y[idx],
         y_norm=batch.y_norm[idx],
-        noise_std=batch.noise_std, noise_std_norm=batch.noise_std_norm, normalisation=batch.normalisation,
-        seeds=batch.seeds[idx], true_params=batch.true_params[idx],
+        noise_std=batch.noise_std,
+        noise_std_norm=batch.noise_std_norm,
+        normalisation=batch.normalisation,
+        seeds=batch.seeds[idx],
+        true_params=batch.true_params[idx],
     )
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     jobs = parser.add_subparsers(dest="job", required=True)
     t = jobs.add_parser("time")
     t.add_argument("--systems", default="all")

@@ -55,8 +55,10 @@ def bench(system_name: str, profile: str, trials: int, ddpm_steps: int) -> None:
         optimiser.step()
     per_step = (time.perf_counter() - start) / n_steps
     epoch = per_step * int(np.ceil(config["n_train"] / config["batch_size"]))
-    print(f"  train: {per_step:.2f} s per batch of {len(x0)}; {epoch:.0f} s per epoch of "
-          f"{config['n_train']}; {config['epochs']} epochs ~ {epoch * config['epochs'] / 60:.1f} min")
+    print(
+        f"  train: {per_step:.2f} s per batch of {len(x0)}; {epoch:.0f} s per epoch of "
+        f"{config['n_train']}; {config['epochs']} epochs ~ {epoch * config['epochs'] / 60:.1f} min"
+    )
 
     net.eval().requires_grad_(False)
     rng = np.random.default_rng(0)
@@ -66,16 +68,21 @@ def bench(system_name: str, profile: str, trials: int, ddpm_steps: int) -> None:
     gens = [torch_generator(i) for i in range(trials)]
     strided = sampler_settings(config, system)
     for label, settings, scale in (
-        (f"strided {strided.steps} steps", strided, 1.0),
-        (f"ddpm ({ddpm_steps} of {config['T']} steps timed)", sampler_settings(
-            {**config, "sampler": "strided", "steps": ddpm_steps}, system), config["T"] / ddpm_steps),
+        (f"{strided.kind} sampler, {strided.steps} steps (the profile's own)", strided, 1.0),
+        (
+            f"ddpm ({ddpm_steps} of {config['T']} steps timed)",
+            sampler_settings({**config, "sampler": "strided", "steps": ddpm_steps}, system),
+            config["T"] / ddpm_steps,
+        ),
     ):
         start = time.perf_counter()
         GuidedSampler(net, schedule, settings).sample((channels, L), gens, loss)
         seconds = (time.perf_counter() - start) * scale
         note = " (extrapolated to all T steps)" if scale != 1.0 else ""
-        print(f"  reconstruct, {label}: {seconds:.1f} s for {trials} trials = "
-              f"{seconds / trials:.2f} s per trial{note}")
+        print(
+            f"  reconstruct, {label}: {seconds:.1f} s for {trials} trials = "
+            f"{seconds / trials:.2f} s per trial{note}"
+        )
 
 
 def main() -> None:

@@ -20,10 +20,12 @@ Differences from the paper's code: the network works in normalised units (the pa
 physical units); the ``cpu`` profile drives the reservoir during training with the clean
 inputs plus Gaussian noise of std ``train_noise`` (the usual ESN regulariser for closed-loop
 stability; without it the closed loop on Lorenz63 locks into a saturated state) and picks
-``train_noise`` and the ridge from small grids by closed-loop reconstruction error on
-validation trajectories observed with the benchmark protocol (the ``paper`` profile keeps
-no noise and ridge 1e-6). Closed-loop predictions are clipped to ``+-clip`` normalised
-units so an unstable readout cannot overflow.
+the input scale, ``train_noise`` and the ridge from small grids by closed-loop
+reconstruction error on validation trajectories observed with the benchmark protocol (the
+``paper`` profile keeps input scale 0.1, no noise and ridge 1e-6). A larger input scale
+makes the reservoir forget faster, so it re-synchronises sooner after each observation.
+Closed-loop predictions are clipped to ``+-clip`` normalised units so an unstable readout
+cannot overflow.
 """
 
 from __future__ import annotations
@@ -43,7 +45,6 @@ _SHARED = {
     "units": 500,
     "spectral_radius": 0.95,
     "density": 0.05,
-    "input_scale": 0.1,
     "leak": 1.0,
     "washout": 100,
     "clip": 2.0,
@@ -52,11 +53,16 @@ _SHARED = {
 }
 
 
+def _candidate_label(key: tuple[float, float, float]) -> str:
+    """The validation-score label of an (input scale, training noise, ridge) candidate."""
+    return f"input_scale={key[0]:g},noise={key[1]:g},ridge={key[2]:g}"
+
+
 class ESN(Method):
     """Echo state network with a ridge readout, closed loop with observation substitution."""
 
     name = "esn"
-    version = "1"
+    version = "2"
     capabilities = Capabilities(trainable=True)
     profiles = {
         "smoke": {
@@ -64,6 +70,7 @@ class ESN(Method):
             "units": 100,
             "n_train": 8,
             "n_val": 4,
+            "input_scale_grid": [0.1, 0.5],
             "noise_grid": [0.0, 0.02],
             "ridge_grid": [1e-6, 1e-2],
         },
@@ -71,24 +78,33 @@ class ESN(Method):
             **_SHARED,
             "n_train": 50,
             "n_val": 20,
+            "input_scale_grid": [0.1, 0.5],
             "noise_grid": [0.0, 0.05, 0.1],
             "ridge_grid": [1e-6, 1e-4, 1e-2, 1.0],
         },
-        "paper": {**_SHARED, "n_train": 50, "n_val": 0, "noise_grid": [0.0], "ridge_grid": [1e-6]},
+        "paper": {
+            **_SHARED,
+            "n_train": 50,
+            "n_val": 0,
+            "input_scale_grid": [0.1],
+            "noise_grid": [0.0],
+            "ridge_grid": [1e-6],
+        },
     }
 
     def __init__(self, system: Any, config: dict[str, Any] | None = None, device: str = "cpu") -> None:
         super().__init__(system, config, device)
-        self.w_in, self.w_res = self._reservoir()
+        self.w_in_unit, self.w_res = self._reservoir()
+        self.input_scale = float(self.config["input_scale_grid"][0])
         self.w_out: np.ndarray | None = None
 
     def _reservoir(self) -> tuple[np.ndarray, np.ndarray]:
-        """Input weights (n, D) uniform in (-s, s) and the sparse reservoir (n, n), dense,
-        rescaled to the configured spectral radius."""
+        """Input weights (n, D) uniform in (-1, 1), to be multiplied by the input scale s,
+        and the sparse reservoir (n, n), dense, rescaled to the configured spectral radius."""
         c = self.config
         rng = np.random.default_rng(c["seed"])
         n, d = c["units"], self.system.state_dim
-        w_in = rng.uniform(-c["input_scale"], c["input_scale"], size=(n, d))
+        w_in = rng.uniform(-1.0, 1.0, size=(n, d))
         w = scipy.sparse.random(
             n,
             n,
@@ -102,10 +118,11 @@ class ESN(Method):
         )
         return w_in, (w * (c["spectral_radius"] / radius)).toarray()
 
-    def _step(self, r: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """One leaky reservoir update for a batch: r (B, n), u (B, D)."""
+    def _step(self, r: np.ndarray, u: np.ndarray, input_scale: float) -> np.ndarray:
+        """One leaky reservoir update for a batch: r (B, n), u (B, D), input weights
+        ``input_scale * w_in_unit``."""
         a = self.config["leak"]
-        return (1.0 - a) * r + a * np.tanh(r @ self.w_res.T + u @ self.w_in.T)
+        return (1.0 - a) * r + a * np.tanh(r @ self.w_res.T + input_scale * (u @ self.w_in_unit.T))
 
     def _features(self, r: np.ndarray) -> np.ndarray:
         """Readout features ``[1, r, r_even^2]`` of reservoir states r (..., n)."""
@@ -114,16 +131,18 @@ class ESN(Method):
             parts.append(r[..., ::2] ** 2)
         return np.concatenate(parts, axis=-1)
 
-    def _teacher_forced(self, u: np.ndarray) -> np.ndarray:
+    def _teacher_forced(self, u: np.ndarray, input_scale: float) -> np.ndarray:
         """Reservoir states r_1..r_{L-1} (N, L-1, n) driven by the true inputs u (N, L, D)."""
         r = np.zeros((u.shape[0], self.config["units"]))
         states = np.empty((u.shape[0], u.shape[1] - 1, r.shape[1]))
         for t in range(u.shape[1] - 1):
-            r = self._step(r, u[:, t])
+            r = self._step(r, u[:, t], input_scale)
             states[:, t] = r
         return states
 
-    def _closed_loop(self, mask: np.ndarray, y_norm: np.ndarray, w_out: np.ndarray) -> np.ndarray:
+    def _closed_loop(
+        self, mask: np.ndarray, y_norm: np.ndarray, w_out: np.ndarray, input_scale: float
+    ) -> np.ndarray:
         """Reconstruction (B, L, D), normalised: the network starts from r = 0 at each trial's
         first observation and feeds back its own prediction except where an observation
         exists; before the first observation the first observed value is held."""
@@ -136,18 +155,18 @@ class ESN(Method):
         clip = self.config["clip"]
         for t in range(n_steps - 1):
             started = (t >= first)[:, None]
-            r = np.where(started, self._step(r, u), r)
+            r = np.where(started, self._step(r, u, input_scale), r)
             pred = np.clip(self._features(r) @ w_out.T, -clip, clip)
             u = np.where(mask[:, t + 1, None], y_norm[:, t + 1], pred)
             out[:, t + 1] = np.where(started, u, out[:, t + 1])
         return out
 
-    def _readouts(self, u: np.ndarray, noise: float) -> dict[float, np.ndarray]:
+    def _readouts(self, u: np.ndarray, noise: float, input_scale: float) -> dict[float, np.ndarray]:
         """Ridge readouts ``W_out = Y F^T (F F^T + beta I)^-1``, one per ridge ``beta`` of the
         grid, from teacher forcing on u (N, L, D) plus input noise of std ``noise``."""
         c = self.config
         rng = np.random.default_rng([c["seed"], int(noise * 1e6)])
-        driven = self._teacher_forced(u + noise * rng.standard_normal(u.shape))
+        driven = self._teacher_forced(u + noise * rng.standard_normal(u.shape), input_scale)
         feats = self._features(driven[:, c["washout"] :]).reshape(-1, self._n_features())
         targets = u[:, c["washout"] + 1 :].reshape(-1, u.shape[-1])
         gram, cross = feats.T @ feats, feats.T @ targets
@@ -162,7 +181,10 @@ class ESN(Method):
         train = data.load("train", c["n_train"])
         u = norm.normalise_states(train.states)
         candidates = {
-            (noise, beta): w for noise in c["noise_grid"] for beta, w in self._readouts(u, noise).items()
+            (scale, noise, beta): w
+            for scale in c["input_scale_grid"]
+            for noise in c["noise_grid"]
+            for beta, w in self._readouts(u, noise, scale).items()
         }
         scores: dict[str, float] = {}
         best = next(iter(candidates))
@@ -171,11 +193,17 @@ class ESN(Method):
             mask, y_norm = observe_split(val.states, norm, seed=c["seed"])
             truth = norm.normalise_states(val.states)
             for key, w_out in candidates.items():
-                err = self._closed_loop(mask, np.nan_to_num(y_norm), w_out) - truth
-                scores[f"noise={key[0]:g},ridge={key[1]:g}"] = float(np.sqrt(np.mean(err**2)))
-            best = min(candidates, key=lambda k: scores[f"noise={k[0]:g},ridge={k[1]:g}"])
-        self.w_out = candidates[best]
-        return {"train_noise": best[0], "ridge": best[1], "val_rmse_norm": scores, "n_train": len(train)}
+                err = self._closed_loop(mask, np.nan_to_num(y_norm), w_out, key[0]) - truth
+                scores[_candidate_label(key)] = float(np.sqrt(np.mean(err**2)))
+            best = min(candidates, key=lambda k: scores[_candidate_label(k)])
+        self.input_scale, self.w_out = float(best[0]), candidates[best]
+        return {
+            "input_scale": best[0],
+            "train_noise": best[1],
+            "ridge": best[2],
+            "val_rmse_norm": scores,
+            "n_train": len(train),
+        }
 
     def _n_features(self) -> int:
         n = self.config["units"]
@@ -183,14 +211,15 @@ class ESN(Method):
 
     def save(self, directory: Path) -> None:
         directory.mkdir(parents=True, exist_ok=True)
-        np.savez(directory / "esn.npz", w_out=self.w_out)
+        np.savez(directory / "esn.npz", w_out=self.w_out, input_scale=self.input_scale)
 
     def load(self, directory: Path) -> None:
-        self.w_out = np.load(directory / "esn.npz")["w_out"]
+        saved = np.load(directory / "esn.npz")
+        self.w_out, self.input_scale = saved["w_out"], float(saved["input_scale"])
 
     def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
         if self.w_out is None:
             raise RuntimeError("esn: call fit (or load) before reconstruct")
         y_norm = np.nan_to_num(batch.y_norm)
-        states = self._closed_loop(batch.mask, y_norm, self.w_out)
+        states = self._closed_loop(batch.mask, y_norm, self.w_out, self.input_scale)
         return Reconstruction(states=batch.normalisation.denormalise_states(states))

@@ -33,7 +33,8 @@ def _splits(value: str) -> list[str]:
     return names
 
 
-def _overrides(pairs: list[str]) -> dict:
+def parse_overrides(pairs: list[str]) -> dict:
+    """``KEY=VALUE`` pairs (JSON values, else strings) as a configuration override dict."""
     out = {}
     for pair in pairs:
         key, sep, value = pair.partition("=")
@@ -50,9 +51,8 @@ def cmd_datasets(args: argparse.Namespace) -> int:
     from pidm_bench.data import build
 
     if args.action == "build":
-        systems = _systems(args.system)
-        build.build(systems, workers=args.workers)
-        print(f"built {', '.join(systems)}; manifest updated")
+        for line in build.build(_systems(args.system), workers=args.workers, refreeze=args.refreeze):
+            print(line)
     elif args.action == "verify":
         problems = build.verify()
         for line in problems:
@@ -101,7 +101,7 @@ def _spec(args: argparse.Namespace, **extra):
         device=args.device,
         results_dir=Path(args.results),
         protocol=args.protocol,
-        overrides=_overrides(args.set),
+        overrides=parse_overrides(args.set),
         batch_size=args.batch_size,
         progress=not args.quiet,
         **extra,
@@ -195,6 +195,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("action", choices=["build", "verify", "info"])
     p.add_argument("--system", default="all", help="a system, a comma list, or all")
     p.add_argument("--workers", type=int, default=2, help="processes for generation")
+    p.add_argument(
+        "--refreeze",
+        action="store_true",
+        help="build: rewrite the frozen test files and manifest of systems already built "
+        "(trajectories differ between machines in their last bits, so this changes the benchmark)",
+    )
     p.set_defaults(func=cmd_datasets)
 
     p = sub.add_parser("list", help="registered methods (method modules load torch lazily, so this does not)")

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -16,10 +17,13 @@ DEFAULT_RESULTS = Path("results")
 
 
 def trial_key(record: dict[str, Any]) -> tuple:
-    """What identifies a trial's result: a rerun with the same key skips it."""
+    """What identifies a trial's result: a rerun with the same key skips it. The test
+    file's sha256 is part of it, so a record made on other test data is never counted as
+    done."""
     return (
         record["method"],
         record["config_hash"],
+        (record.get("provenance") or {}).get("dataset_sha256", ""),
         record["system"],
         record["split"],
         record["protocol"],
@@ -59,11 +63,45 @@ def read_records(path: Path) -> Iterator[dict[str, Any]]:
                 continue  # a line torn by a kill mid-write; that trial simply reruns
 
 
+class StaleResultWarning(UserWarning):
+    """Records left out because they were made on test data other than the frozen files."""
+
+
 def load_records(results_dir: Path = DEFAULT_RESULTS, profile: str | None = None) -> list[dict]:
-    """Every record under ``results_dir`` (one profile, or all)."""
+    """Every record under ``results_dir`` (one profile, or all) made on the frozen test
+    files; records of the default protocol whose test file's sha256 is not the manifest's
+    (a rebuilt or edited file) are left out with a StaleResultWarning."""
     root = Path(results_dir)
     pattern = f"{profile}/*/*.jsonl" if profile else "*/*/*.jsonl"
-    return [r for path in sorted(root.glob(pattern)) for r in read_records(path)]
+    records = [r for path in sorted(root.glob(pattern)) for r in read_records(path)]
+    frozen = _frozen_hashes()
+    current = [r for r in records if _on_frozen_data(r, frozen)]
+    if len(current) < len(records):
+        warnings.warn(
+            f"{len(records) - len(current)} records under {root} were made on test files that are "
+            "not the frozen ones (sha256 differs from datasets/manifest.json) and are left out; "
+            "rerun those methods to replace them",
+            StaleResultWarning,
+            stacklevel=2,
+        )
+    return current
+
+
+def _frozen_hashes() -> dict[tuple[str, str, str], str]:
+    """(system, split, protocol) -> sha256 of each frozen test file in the manifest."""
+    from pidm_bench.data.manifest import load_manifest
+
+    return {
+        (system, split, f["protocol"]): f["sha256"]
+        for system, entry in load_manifest()["systems"].items()
+        for split, f in entry["files"].items()
+    }
+
+
+def _on_frozen_data(record: dict[str, Any], frozen: dict[tuple[str, str, str], str]) -> bool:
+    expected = frozen.get((record.get("system"), record.get("split"), record.get("protocol")))
+    used = (record.get("provenance") or {}).get("dataset_sha256")
+    return expected is None or used is None or used == expected
 
 
 def records_frame(records: list[dict]) -> pd.DataFrame:

@@ -71,7 +71,7 @@ class RunSpec:
         return self.label or self.method
 
 
-def _fit_or_load(method: Method, spec: RunSpec, system: str) -> dict[str, Any]:
+def fit_or_load(method: Method, system: str, device: str = "cpu", progress: bool = True) -> dict[str, Any]:
     """Fit ``method`` or restore it from the model cache (keyed by its fit identity and the
     manifest's training-data hash). Returns the fit record (timing, data hashes)."""
     if not method.capabilities.trainable:
@@ -84,14 +84,14 @@ def _fit_or_load(method: Method, spec: RunSpec, system: str) -> dict[str, Any]:
         "val_hash": entry["splits"]["val"]["hash"],
     }
     key = config_hash(identity)
-    directory = cache_dir() / "models" / str(identity["fit"].get("method", spec.method)) / system / key
+    directory = cache_dir() / "models" / str(identity["fit"].get("method", method.name)) / system / key
     info_path = directory / "fit_info.json"
     if info_path.is_file():
         method.load(directory)
         info = json.loads(info_path.read_text())
         info["cached"] = True
         return info
-    data = make_training_data(system, progress=spec.progress)
+    data = make_training_data(system, progress=progress)
     start = time.perf_counter()
     facts = method.fit(data)
     seconds = time.perf_counter() - start
@@ -102,7 +102,7 @@ def _fit_or_load(method: Method, spec: RunSpec, system: str) -> dict[str, Any]:
         "training_data": data.loaded,
         "model_key": key,
         "facts": {k: v for k, v in (facts or {}).items() if k != "history"},
-        "device": spec.device,
+        "device": device,
     }
     info_path.write_text(json.dumps(info, indent=1, default=str))
     info["cached"] = False
@@ -148,7 +148,7 @@ def pending_trials(spec: RunSpec, chash: str, ts: TestSet, n: int) -> list[int]:
     """The first ``n`` trials of ``ts`` that have no record yet for this method configuration."""
     path = results_file(spec.results_dir, spec.profile, spec.name, ts.system.name, ts.split)
     done = {trial_key(r) for r in read_records(path)}
-    prefix = (spec.name, chash, ts.system.name, ts.split, ts.protocol)
+    prefix = (spec.name, chash, ts.sha256, ts.system.name, ts.split, ts.protocol)
     return [i for i in range(n) if (*prefix, i) not in done]
 
 
@@ -309,7 +309,7 @@ def run_system(spec: RunSpec, system: str) -> dict[str, Any]:
     if fit_error is None:
         try:
             method = cls(sys_, config, spec.device)
-            fit_info = _fit_or_load(method, spec, system)
+            fit_info = fit_or_load(method, system, spec.device, spec.progress)
         except Exception as exc:  # a method that cannot even be fitted fails all its trials
             fit_error = f"fit failed: {_error_text(exc)}"
     for split, indices in todo.items():

@@ -123,13 +123,22 @@ def test_verify_names_a_changed_file_and_the_fix(tmp_path, monkeypatch):
         read_test_set(copy / "nope.parquet")
 
 
-def test_training_subset_regenerates_to_the_manifest_hash(tmp_path, monkeypatch):
+def test_training_data_hash_is_recorded_and_checked_against_the_manifest(tmp_path, monkeypatch):
+    """Regeneration is bit-identical on one machine (a fresh cache gives the same hash), but
+    chaotic integration amplifies last-bit BLAS/libm differences between CPUs, so it need
+    not match a manifest built elsewhere: then, and only then, a DataHashWarning names both
+    hashes and the data's own hash is what gets recorded."""
     import warnings
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", DataHashWarning)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", DataHashWarning)
         data = load_training_set("lorenz63", "train", n=3, progress=False)
-    assert data.states.shape == (3, 1000, 3) and data.data_hash == data.manifest_hash
+    assert data.states.shape == (3, 1000, 3)
+    mismatch = data.data_hash != data.manifest_hash
+    assert any(issubclass(w.category, DataHashWarning) for w in caught) == mismatch
+    monkeypatch.setenv("PIDM_BENCH_CACHE", str(tmp_path / "fresh-cache"))
+    again = load_training_set("lorenz63", "train", n=3, progress=False)
+    assert again.data_hash == data.data_hash
     copy = tmp_path / "datasets"
     shutil.copytree(build_mod.datasets_dir(), copy)
     manifest = load_manifest(copy)
@@ -138,6 +147,21 @@ def test_training_subset_regenerates_to_the_manifest_hash(tmp_path, monkeypatch)
     with pytest.warns(DataHashWarning, match="differs from the manifest"):
         data = load_training_set("lorenz63", "train", n=3, directory=copy, progress=False)
     assert data.data_hash != data.manifest_hash
+
+
+def test_build_keeps_the_frozen_files_of_a_built_system(tmp_path, monkeypatch):
+    copy = tmp_path / "datasets"
+    shutil.copytree(build_mod.datasets_dir(), copy)
+    before = {p.name: p.read_bytes() for p in copy.iterdir()}
+    real = build_mod.trajectories
+
+    def first_two(name, spec, **kw):
+        return real(name, spec, range(spec.first_index, spec.first_index + 2), **kw)
+
+    monkeypatch.setattr(build_mod, "trajectories", first_two)
+    report = build_mod.build(["rossler"], workers=1, directory=copy, progress=False)
+    assert len(report) == 1 and "frozen test files kept" in report[0] and "--refreeze" in report[0]
+    assert {p.name: p.read_bytes() for p in copy.iterdir()} == before
 
 
 def test_other_protocols_are_drawn_once_from_the_frozen_truth(tmp_path, monkeypatch):

@@ -224,3 +224,16 @@ def test_the_paper_code_switches_run(trained, observed):
     out = _variant(PIDMDP, trained, **config).reconstruct(batch)
     assert np.all(np.isfinite(out.states))
     assert len(out.diagnostics[0]["params_pooled_mean"]) == SYSTEM.param_dim
+
+
+@pytest.mark.parametrize("profile", ["cpu", "paper"])
+def test_the_first_width_covers_every_channel(profile):
+    """The output 1x1 convolution reads widths[0] features per time index, so a narrower
+    first stage caps the rank of eps_theta below the channel count (Lorenz-96's 21
+    channels through 16 features could not be denoised)."""
+    from pidm_bench.systems import SYSTEM_NAMES
+
+    for name in SYSTEM_NAMES:
+        system = get_system(name)
+        widths = PIDMDP.default_config(profile, system)["widths"]
+        assert widths[0] >= system.state_dim + system.param_dim, name

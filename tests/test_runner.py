@@ -51,6 +51,21 @@ def test_records_carry_metrics_and_provenance_and_reruns_skip(results_dir):
     assert len(load_records(results_dir)) == 4
 
 
+def test_records_on_other_test_data_are_rerun_and_left_out(results_dir):
+    from pidm_bench.results import StaleResultWarning, read_records, results_file
+
+    run(_spec(results_dir))
+    path = results_file(results_dir, "smoke", "linear-interp", "lorenz63", "id")
+    records = list(read_records(path))
+    records[0]["provenance"]["dataset_sha256"] = "0" * 64  # as if made on a rebuilt test file
+    path.write_text("".join(json.dumps(r) + "\n" for r in records))
+    with pytest.warns(StaleResultWarning, match="1 records"):
+        assert len(load_records(results_dir)) == 3
+    assert run(_spec(results_dir))["lorenz63"] == {"skipped": 3, "ok": 1}
+    with pytest.warns(StaleResultWarning):
+        assert sorted(r["trial"] for r in load_records(results_dir)) == [0, 1, 2, 3]
+
+
 class _Flaky(Method):
     """Fails on the trial whose observations start highest, returns NaN for another."""
 

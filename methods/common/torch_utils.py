@@ -67,6 +67,7 @@ def train(
         optimiser, T_max=max(1, config.epochs), eta_min=config.min_lr
     )
     best, best_state, since_best, history = math.inf, None, 0, []
+    stopped = "epochs"
     start = time.perf_counter()
     bar = tqdm(range(config.epochs), desc=desc, disable=not progress, leave=False)
     for epoch in bar:
@@ -92,13 +93,17 @@ def train(
             best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
         else:
             since_best += 1
-        out_of_time = config.max_seconds is not None and time.perf_counter() - start > config.max_seconds
-        if since_best >= config.patience or out_of_time:
+        if since_best >= config.patience:
+            stopped = "patience"
+            break
+        if config.max_seconds is not None and time.perf_counter() - start > config.max_seconds:
+            stopped = "budget"  # the network then depends on the machine's speed
             break
     if best_state is not None:
         model.load_state_dict(best_state)
     return {
         "epochs_run": len(history),
+        "stopped": stopped,
         "best_val_loss": best,
         "train_seconds": round(time.perf_counter() - start, 2),
         "history": history,

@@ -24,7 +24,8 @@ Our choices, for this data:
 * Optimisation uses the shared AdamW loop with cosine decay (the reference: Adam with
   x0.1 steps at 75% and 90% of training) and keeps the epoch of lowest validation loss.
 * ``cpu`` reductions (2 CPU cores): 2 residual layers, 32 channels, time embedding 32,
-  windows of 100 steps without overlap, 3 samples, a wall-clock training budget; heads,
+  windows of 100 steps without overlap, 3 samples (1 for Lorenz-96), 15 epochs (fewer
+  for the 5- and 20-dimensional systems, whose epochs cost more); heads,
   schedule, steps and feature embedding are the reference's.
 
 At observed entries the reconstruction (and every sample) is the observation itself, as
@@ -68,7 +69,7 @@ class CSDI(Method):
     """CSDI imputation of the state channels; returns the samples and their median."""
 
     name = "csdi"
-    version = "1"
+    version = "2"
     capabilities = Capabilities(probabilistic=True, needs_torch=True, trainable=True)
     profiles = {
         "smoke": {
@@ -101,9 +102,16 @@ class CSDI(Method):
             "n_train": 900,
             "n_val": 20,
             "windows_per_traj": 1,
-            "epochs": 200,
+            # an epoch budget (about 5 minutes of 2 CPU cores), not a wall clock, so the
+            # cached network does not depend on the machine's load; an epoch costs about
+            # in proportion to the state dimension (the feature transformer's tokens)
+            "epochs": 15,
             "patience": 15,
-            "max_seconds": 180.0,
+            "max_seconds": None,
+            # Lorenz-96's 20 features make each denoising pass about 7x a 3-feature one
+            # (about 70 s per trial with 3 samples on one core): one sample keeps 60 trials
+            # within the session's CPU time; its point estimate is that sample
+            "per_system": {"hyper5d": {"epochs": 9}, "lorenz96": {"epochs": 3, "n_samples": 1}},
         },
         "paper": {
             **_REFERENCE,

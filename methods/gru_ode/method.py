@@ -23,7 +23,7 @@ kind of data it is tested on; the KL target std is the protocol's noise (0.05 no
 where the reference used 0.01 for its own data); the loss is averaged per observed entry
 rather than summed; optimisation uses the shared AdamW loop with cosine decay and model
 selection on validation loss. The ``cpu`` profile trains on random windows of the training
-trajectories within a wall-clock budget; ``paper`` trains on whole trajectories. The
+trajectories for 40 epochs (about 5 minutes); ``paper`` trains on whole trajectories. The
 reconstruction is the readout mean at every step after the jump, i.e. the forward filter
 only, as in the original (no smoothing pass).
 """
@@ -49,7 +49,7 @@ class GRUODE(Method):
     """GRU-ODE-Bayes forward filter; the reconstruction is its mean at every step."""
 
     name = "gru-ode"
-    version = "1"
+    version = "2"
     capabilities = Capabilities(needs_torch=True, trainable=True)
     profiles = {
         "smoke": {
@@ -73,9 +73,9 @@ class GRUODE(Method):
             "n_val": 20,
             "window": 200,
             "batch_size": 64,
-            "epochs": 100,
+            "epochs": 40,  # about 5 minutes of 2 CPU cores; epochs, not a wall clock (cache)
             "patience": 8,
-            "max_seconds": 150.0,
+            "max_seconds": None,
         },
         "paper": {
             **_MODEL,

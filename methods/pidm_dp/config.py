@@ -148,12 +148,18 @@ _CPU: dict[str, Any] = {
     "time_dim": 64,
     "n_train": 600,
     "n_val": 50,
-    "epochs": 12,
+    "epochs": 36,
     "lr": 2e-3,
     "max_train_seconds": None,  # epochs, not a wall clock, fix the cached network (see tuning doc)
     "sampler": "strided",
-    "steps": 40,
+    "steps": 100,
     "eta": 1.0,
+    # The output 1x1 convolution maps widths[0] features to the channels at every time
+    # index, so widths[0] below the channel count caps the rank of eps_theta: Lorenz-96's
+    # 21 channels through 16 features left a validation eps-MSE of 0.41 (0.03-0.06 for the
+    # other systems) and samples no better than noise. 24 is the smallest multiple of the
+    # 8 GroupNorm groups above 21.
+    "per_system": {"lorenz96": {"widths": [24, 48, 96]}},
 }
 
 _SMOKE: dict[str, Any] = {

@@ -58,10 +58,18 @@ def make_test_set(
 
 
 def build(
-    systems: list[str] | None = None, workers: int = 2, directory: Path | None = None, progress: bool = True
-) -> dict:
-    """Generate every split of ``systems``, cache the training splits, write the frozen test
-    files of the default protocol and update the manifest. Returns the manifest."""
+    systems: list[str] | None = None,
+    workers: int = 2,
+    directory: Path | None = None,
+    progress: bool = True,
+    refreeze: bool = False,
+) -> list[str]:
+    """Generate the splits of ``systems`` into the trajectory cache. A system already in the
+    manifest keeps its frozen test files and manifest entry unless ``refreeze``: chaotic
+    integration amplifies last-bit rounding differences between machines, so a rebuild
+    elsewhere yields different (statistically equivalent) trajectories, and the committed
+    files are the benchmark. Otherwise (new system, or ``refreeze``) the test files of the
+    default protocol are written and the manifest updated. Returns one line per system."""
     directory = directory or datasets_dir()
     directory.mkdir(parents=True, exist_ok=True)
     try:
@@ -70,8 +78,12 @@ def build(
         manifest = {"systems": {}}
     protocol = get_protocol(DEFAULT_PROTOCOL)
     settings = GeneratorSettings()
+    report = []
     for name in systems or list(SYSTEM_NAMES):
         get_system(name)
+        if name in manifest["systems"] and not refreeze:
+            report.append(_refresh_training_cache(name, manifest["systems"][name], workers, progress))
+            continue
         start = time.perf_counter()
         entry: dict = {"splits": {}, "files": {}}
         by_split = {
@@ -107,7 +119,25 @@ def build(
         manifest["systems"][name] = entry
         _stamp(manifest, settings, protocol, workers)
         save_manifest(manifest, directory)  # after each system, so a long build is usable early
-    return manifest
+        report.append(f"{name}: test files frozen, manifest updated ({entry['build_seconds']} s)")
+    return report
+
+
+def _refresh_training_cache(name: str, entry: dict, workers: int, progress: bool) -> str:
+    """Regenerate the training splits of a frozen system into the cache and say whether
+    they match the manifest's hashes (a mismatch is the machine's rounding, see ``build``)."""
+    start = time.perf_counter()
+    verdicts = []
+    for split in TRAINING_SPLITS:
+        trajs = trajectories(name, SPLITS[split], workers=workers, progress=progress)
+        regenerated = combined_hash([trajectory_hash(t.states, t.params) for t in trajs])
+        same = regenerated == entry["splits"][split]["hash"]
+        verdicts.append(f"{split} {'matches' if same else 'differs from'} the manifest")
+    seconds = time.perf_counter() - start
+    return (
+        f"{name}: frozen test files kept; training cache regenerated in {seconds:.0f} s, "
+        f"{', '.join(verdicts)} (use --refreeze to rewrite the frozen files)"
+    )
 
 
 def _stamp(manifest: dict, settings: GeneratorSettings, protocol: Protocol, workers: int) -> None:

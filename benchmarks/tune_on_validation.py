@@ -1,0 +1,84 @@
+"""Tune a method on the validation split only (never the frozen test files).
+
+Trains (or loads from the model cache, so an official run with the same training keys
+reuses the network) one configuration, then reconstructs validation trajectories that
+early stopping did not see (``val[n_val:n_val + trials]``), observed with the benchmark
+protocol exactly as the frozen test files are, and prints RMSE per variant:
+
+    python benchmarks/tune_on_validation.py --system lorenz63 --set epochs=36 --trials 8
+
+``--set KEY=VALUE`` (JSON values) overrides the ``cpu`` profile of every method named in
+``--methods`` (default pidm-dp,ddpm-prior: the variants share one network). Results go to
+stdout as one JSON line per method (with the fit facts), so a sweep is a shell loop.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from pidm_bench.batching import make_batch
+from pidm_bench.cli import parse_overrides
+from pidm_bench.data.build import make_test_set
+from pidm_bench.data.cache import trajectories
+from pidm_bench.data.manifest import load_manifest, system_entry
+from pidm_bench.data.normalisation import Normalisation
+from pidm_bench.data.protocols import DEFAULT_PROTOCOL, get_protocol
+from pidm_bench.data.splits import SPLITS
+from pidm_bench.registry import get_method
+from pidm_bench.runner import fit_or_load
+from pidm_bench.systems import get_system
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--system", default="lorenz63")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--trials", type=int, default=8)
+    parser.add_argument("--methods", default="pidm-dp,ddpm-prior")
+    args = parser.parse_args()
+
+    system = get_system(args.system)
+    overrides = parse_overrides(args.set)
+    norm = Normalisation.from_dict(system_entry(load_manifest(), args.system)["normalisation"])
+    val = make_test_set(
+        args.system, "val", trajectories(args.system, SPLITS["val"]), norm, get_protocol(DEFAULT_PROTOCOL)
+    )
+    for name in args.methods.split(","):
+        cls = get_method(name)
+        config = {**cls.default_config("cpu", system), **overrides}
+        if "progress" in config:  # a key only where the method has one: it is part of some fit identities
+            config["progress"] = False
+        held_out = list(range(int(config.get("n_val", 0)), int(config.get("n_val", 0)) + args.trials))
+        method = cls(system, config)
+        fit = fit_or_load(method, args.system, progress=False)
+        batch = make_batch(val, held_out)
+        start = time.perf_counter()
+        rec = method.reconstruct(batch)
+        seconds = time.perf_counter() - start
+        rmse = np.sqrt(np.mean((rec.states - val.states[held_out]) ** 2, axis=(1, 2)))
+        print(
+            json.dumps(
+                {
+                    "system": args.system,
+                    "method": name,
+                    "overrides": overrides,
+                    "val_trials": held_out,
+                    "rmse_mean": round(float(rmse.mean()), 4),
+                    "rmse_std": round(float(rmse.std(ddof=1)), 4),
+                    "reconstruct_seconds": round(seconds, 1),
+                    "fit_seconds": fit.get("fit_seconds"),
+                    "fit_cached": fit.get("cached"),
+                    "best_val_loss": (fit.get("facts") or {}).get("best_val_loss"),
+                    "epochs_run": (fit.get("facts") or {}).get("epochs_run"),
+                }
+            ),
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main()
