@@ -157,7 +157,7 @@ def test_esn_beats_linear_interpolation_where_its_forecast_spans_the_gaps():
     """Rossler: its slow rotation lets the closed loop forecast across the observation gaps
     (measured: 0.98 against linear-interp's 1.67 on this problem). On Lorenz63 at this size
     it does not (6.8 against 5.9: a 100-unit reservoir re-synchronised only at sparse, noisy
-    observations), and at the cpu profile only in-distribution (leaderboard)."""
+    observations); at the cpu profile it beats linear-interp on 6 of the 10 test conditions."""
     data, batch, truth = make_problem("rossler")
     system = get_system("rossler")
     esn = ESN(system, {**ESN.default_config("smoke", system), "n_train": 16, "n_val": 4})
