@@ -22,12 +22,7 @@ import numpy as np
 
 from pidm_bench.batching import make_batch
 from pidm_bench.cli import parse_overrides
-from pidm_bench.data.build import make_test_set
-from pidm_bench.data.cache import trajectories
-from pidm_bench.data.manifest import load_manifest, system_entry
-from pidm_bench.data.normalisation import Normalisation
-from pidm_bench.data.protocols import DEFAULT_PROTOCOL, get_protocol
-from pidm_bench.data.splits import SPLITS
+from pidm_bench.data.api import load_validation_trials
 from pidm_bench.registry import get_method
 from pidm_bench.runner import fit_or_load
 from pidm_bench.systems import get_system
@@ -43,10 +38,7 @@ def main() -> None:
 
     system = get_system(args.system)
     overrides = parse_overrides(args.set)
-    norm = Normalisation.from_dict(system_entry(load_manifest(), args.system)["normalisation"])
-    val = make_test_set(
-        args.system, "val", trajectories(args.system, SPLITS["val"]), norm, get_protocol(DEFAULT_PROTOCOL)
-    )
+    val = load_validation_trials(args.system)
     for name in args.methods.split(","):
         cls = get_method(name)
         config = {**cls.default_config("cpu", system), **overrides}

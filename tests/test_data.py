@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from pidm_bench.data import build as build_mod
-from pidm_bench.data.api import DataHashWarning, load_test_set, load_training_set
+from pidm_bench.data.api import DataHashWarning, load_test_set, load_training_set, load_validation_trials
 from pidm_bench.data.cache import trajectory_hash
 from pidm_bench.data.generate import GeneratorSettings, classify_regime, generate_trajectory
 from pidm_bench.data.manifest import load_manifest, save_manifest
@@ -172,3 +172,14 @@ def test_other_protocols_are_drawn_once_from_the_frozen_truth(tmp_path, monkeypa
     assert sparse.mask.sum(axis=1).tolist() == [50] * 30
     again = load_test_set("rossler", "id", protocol="obs5-noise10")
     np.testing.assert_array_equal(again.mask, sparse.mask)
+
+
+def test_validation_trials_are_observed_like_a_test_set():
+    val = load_validation_trials("rossler")
+    clean = load_training_set("rossler", "val", progress=False)
+    np.testing.assert_array_equal(val.states, clean.states)
+    assert val.mask.sum(axis=1).tolist() == [100] * len(clean)
+    observed = val.mask[0]
+    noise = val.y_norm[0][observed] - val.normalisation.normalise_states(val.states[0][observed])
+    assert 0.03 < noise.std() < 0.07  # the protocol's 0.05 in normalised units
+    np.testing.assert_array_equal(load_validation_trials("rossler").y_norm, val.y_norm)

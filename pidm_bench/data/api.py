@@ -120,3 +120,15 @@ def load_test_set(
     write_test_set(path, ts, {"derived_from": f["path"], "derived_from_sha256": f["sha256"]})
     ts.sha256 = sha256_file(path)
     return ts
+
+
+def load_validation_trials(system: str, protocol: str = DEFAULT_PROTOCOL) -> TestSet:
+    """The validation split observed like a test set (masks and noise drawn by ``protocol``
+    from the split's own seeds), for tuning and diagnostics that must not touch the frozen
+    test files. Trial i is val[i]; methods that early-stop on val[:n_val] should be tuned
+    on the trials after it."""
+    from pidm_bench.data.build import make_test_set
+
+    get_system(system)
+    norm = Normalisation.from_dict(system_entry(load_manifest(), system)["normalisation"])
+    return make_test_set(system, "val", trajectories(system, get_split("val")), norm, get_protocol(protocol))
