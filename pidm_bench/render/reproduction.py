@@ -38,7 +38,9 @@ COLUMN_NOTES = {
     "csdi": (
         "csdi",
         "the paper's CSDI was a reduced time-only transformer whose parameter channels were "
-        "never trained; its RMSE exceeds the attractor size",
+        "never trained; its RMSE exceeds the attractor size. Ours at the cpu budget (2 layers, "
+        "15 epochs, about 2% of the reference's optimiser steps) does not use the observations "
+        "next to a gap (benchmarks/error_by_gap.py) and trails linear interpolation",
     ),
     "gru-ode": (
         "gru-ode",
