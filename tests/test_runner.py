@@ -290,3 +290,18 @@ def test_a_plugin_that_does_not_import_fails_its_trials_and_is_shown(results_dir
     assert all("does not import" in r["error"] for r in records)
     write_leaderboard(results_dir, "smoke", tmp_path / "board", reference="ghost")
     assert "ghost" in (tmp_path / "board" / "leaderboard_conditions.md").read_text()
+
+
+def test_paired_p_values_are_holm_adjusted_within_a_condition(results_dir):
+    from pidm_bench.render.aggregate import condition_stats
+    from pidm_bench.statistics import holm
+
+    for method in ("linear-interp", "cubic-spline", "enkf"):
+        run(_spec(results_dir, method=method))
+    stats = condition_stats(load_records(results_dir), reference="linear-interp")
+    raw = stats["p_vs_reference"].tolist()
+    assert np.isnan(raw[stats["method"].tolist().index("linear-interp")])
+    np.testing.assert_allclose(stats["p_holm"], holm(raw), equal_nan=True)
+    tested = stats.dropna(subset=["p_vs_reference"])
+    assert len(tested) == 2 and (tested["p_holm"] >= tested["p_vs_reference"]).all()
+    assert (tested["p_holm"] > tested["p_vs_reference"]).any()

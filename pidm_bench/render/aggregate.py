@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 
 from pidm_bench.results import records_frame
-from pidm_bench.statistics import summarise, wilcoxon_paired
+from pidm_bench.statistics import holm, summarise, wilcoxon_paired
 
 SCORE = "m.rmse_paper"  # the paper's rule: NaN -> 999, clipped to 1e6
 
@@ -21,7 +21,8 @@ def latest(frame: pd.DataFrame) -> pd.DataFrame:
 def condition_stats(records: list[dict], reference: str | None = None) -> pd.DataFrame:
     """One row per method, system and split: RMSE summary (paper scoring), divergences,
     failures, Lyapunov and MAPE means, rank in the condition, and the paired Wilcoxon
-    p-value against ``reference`` on the trials both have."""
+    p-value against ``reference`` on the trials both have (``p_vs_reference``), with its
+    Holm adjustment over the methods of the condition (``p_holm``)."""
     frame = latest(records_frame(records))
     if frame.empty:
         return pd.DataFrame()
@@ -55,6 +56,10 @@ def condition_stats(records: list[dict], reference: str | None = None) -> pd.Dat
         stats["p_vs_reference"] = [
             _paired_p(frame, r.method, reference, r.system, r.split) for r in stats.itertuples()
         ]
+        # every method of a condition is tested against the same reference: a family
+        stats["p_holm"] = stats.groupby(["system", "split"])["p_vs_reference"].transform(
+            lambda p: holm(p.tolist())
+        )
     return stats
 
 

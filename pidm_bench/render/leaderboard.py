@@ -59,7 +59,7 @@ def condition_rows(stats: pd.DataFrame, reference: str) -> tuple[list[str], list
         "n",
         "MLE rec. (truth)",
         "MAPE % (mean)",
-        f"vs {reference}",
+        f"vs {reference} (Holm)",
     ]
     rows = []
     order = {c: i for i, c in enumerate(CONDITIONS)}
@@ -81,7 +81,7 @@ def condition_rows(stats: pd.DataFrame, reference: str) -> tuple[list[str], list
                 str(r.n),
                 f"{fmt(r.mle_reconstruction, 3)} ({fmt(r.mle_truth, 3)})",
                 fmt(float(np.mean(mape)), 2) if mape else MISSING,
-                significance_label(getattr(r, "p_vs_reference", np.nan)),
+                significance_label(getattr(r, "p_holm", np.nan)),
             ]
         )
     return headers, rows
@@ -129,7 +129,8 @@ def write_leaderboard(
         f"profile {profile}; RMSE in physical units over all L x D entries, the paper's scoring "
         "(non-finite -> 999, clipped at 1e6); std with ddof 1; 95% CI by BCa bootstrap.",
         f"{ORACLE_MARK.strip()} oracle: given the true parameters. ✗ diverged trials. "
-        f"Last column: paired two-sided Wilcoxon signed-rank test against {reference}.",
+        f"By condition, last column: paired two-sided Wilcoxon signed-rank test against {reference}, "
+        "Holm-adjusted over the methods of the condition.",
         f"{len(records)} trial records read from {results_dir / profile}.",
     ]
     if stats.empty:
