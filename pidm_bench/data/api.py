@@ -21,7 +21,7 @@ from pidm_bench.systems import System, get_system
 
 
 class DataHashWarning(UserWarning):
-    """Regenerated training data differs from the manifest (another numpy or scipy)."""
+    """Regenerated training data differs from the manifest (another numpy, scipy or CPU)."""
 
 
 @dataclass
@@ -71,7 +71,7 @@ def load_training_set(
     if actual != expected:
         warnings.warn(
             f"{system} {split}: regenerated data hash {actual[:12]} differs from the "
-            f"manifest's {expected[:12]} (another numpy/scipy?); results record {actual[:12]}",
+            f"manifest's {expected[:12]} (another numpy, scipy or CPU?); results record {actual[:12]}",
             DataHashWarning,
             stacklevel=2,
         )
