@@ -109,8 +109,8 @@ class CSDI(Method):
             "patience": 15,
             "max_seconds": None,
             # Lorenz-96's 20 features make each denoising pass about 7x a 3-feature one
-            # (about 70 s per trial with 3 samples on one core): one sample keeps 60 trials
-            # within the session's CPU time; its point estimate is that sample
+            # (about 45 s per trial with 3 samples on one core): one sample keeps the 60 test
+            # trials near 15 minutes; the point estimate is then that sample
             "per_system": {"hyper5d": {"epochs": 9}, "lorenz96": {"epochs": 3, "n_samples": 1}},
         },
         "paper": {
