@@ -28,6 +28,13 @@ Our choices, for this data:
   for the 5- and 20-dimensional systems, whose epochs cost more); heads,
   schedule, steps and feature embedding are the reference's.
 
+The ``cpu`` budget leaves the network under-trained: it does not yet use the observations
+next to a gap (``benchmarks/error_by_gap.py``) and trails linear interpolation. Rossler
+validation trials val[20:28] (``benchmarks/tune_on_validation.py --methods csdi``): RMSE
+5.06 at 15 epochs, 4.51 with the reference's 4 layers, 2.74 at 45 epochs (validation loss
+0.168 -> 0.056, 11 minutes on one core), 4.99 with half the training masks in the
+benchmark's pattern (``protocol_share`` 0.5).
+
 At observed entries the reconstruction (and every sample) is the observation itself, as
 imputation keeps what is observed; elsewhere the point estimate is the per-entry median of
 the samples.
