@@ -153,12 +153,14 @@ def test_build_keeps_the_frozen_files_of_a_built_system(tmp_path, monkeypatch):
     copy = tmp_path / "datasets"
     shutil.copytree(build_mod.datasets_dir(), copy)
     before = {p.name: p.read_bytes() for p in copy.iterdir()}
-    real = build_mod.trajectories
+    import pidm_bench.data.api as api_mod
 
-    def first_two(name, spec, **kw):
+    real = api_mod.trajectories
+
+    def first_two(name, spec, indices=None, **kw):
         return real(name, spec, range(spec.first_index, spec.first_index + 2), **kw)
 
-    monkeypatch.setattr(build_mod, "trajectories", first_two)
+    monkeypatch.setattr(api_mod, "trajectories", first_two)
     report = build_mod.build(["rossler"], workers=1, directory=copy, progress=False)
     assert len(report) == 1 and "frozen test files kept" in report[0] and "--refreeze" in report[0]
     assert {p.name: p.read_bytes() for p in copy.iterdir()} == before

@@ -108,14 +108,7 @@ def load_test_set(
     path = cache_dir() / "protocols" / test_file_name(system, split, proto.name)
     if path.is_file():
         return read_test_set(path)
-    from pidm_bench.data.build import make_test_set
-    from pidm_bench.data.generate import Trajectory
-
-    trajs = [
-        Trajectory(s, p, s[0], r)
-        for s, p, r in zip(frozen.states, frozen.params, frozen.regimes, strict=True)
-    ]
-    ts = make_test_set(system, split, trajs, frozen.normalisation, proto)
+    ts = _observed(system, split, frozen, frozen.normalisation, proto.name)
     path.parent.mkdir(parents=True, exist_ok=True)
     write_test_set(path, ts, {"derived_from": f["path"], "derived_from_sha256": f["sha256"]})
     ts.sha256 = sha256_file(path)
@@ -127,8 +120,18 @@ def load_validation_trials(system: str, protocol: str = DEFAULT_PROTOCOL) -> Tes
     from the split's own seeds), for tuning and diagnostics that must not touch the frozen
     test files. Trial i is val[i]; methods that early-stop on val[:n_val] should be tuned
     on the trials after it."""
-    from pidm_bench.data.build import make_test_set
+    val = load_training_set(system, "val", progress=False)
+    return _observed(system, "val", val, val.normalisation, protocol)
 
-    get_system(system)
-    norm = Normalisation.from_dict(system_entry(load_manifest(), system)["normalisation"])
-    return make_test_set(system, "val", trajectories(system, get_split("val")), norm, get_protocol(protocol))
+
+def _observed(
+    system: str, split: str, clean: TrainingSet | TestSet, normalisation: Normalisation, protocol: str
+) -> TestSet:
+    """The trajectories of ``clean`` observed under ``protocol`` with ``split``'s seeds."""
+    from pidm_bench.data.build import make_test_set
+    from pidm_bench.data.generate import Trajectory
+
+    trajs = [
+        Trajectory(s, p, s[0], r) for s, p, r in zip(clean.states, clean.params, clean.regimes, strict=True)
+    ]
+    return make_test_set(system, split, trajs, normalisation, get_protocol(protocol))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import platform
 import time
+import warnings
 from collections import Counter
 from pathlib import Path
 
@@ -82,7 +83,7 @@ def build(
     for name in systems or list(SYSTEM_NAMES):
         get_system(name)
         if name in manifest["systems"] and not refreeze:
-            report.append(_refresh_training_cache(name, manifest["systems"][name], workers, progress))
+            report.append(_refresh_training_cache(name, workers, directory, progress))
             continue
         start = time.perf_counter()
         entry: dict = {"splits": {}, "files": {}}
@@ -123,15 +124,18 @@ def build(
     return report
 
 
-def _refresh_training_cache(name: str, entry: dict, workers: int, progress: bool) -> str:
+def _refresh_training_cache(name: str, workers: int, directory: Path, progress: bool) -> str:
     """Regenerate the training splits of a frozen system into the cache and say whether
     they match the manifest's hashes (a mismatch is the machine's rounding, see ``build``)."""
+    from pidm_bench.data.api import DataHashWarning, load_training_set
+
     start = time.perf_counter()
     verdicts = []
     for split in TRAINING_SPLITS:
-        trajs = trajectories(name, SPLITS[split], workers=workers, progress=progress)
-        regenerated = combined_hash([trajectory_hash(t.states, t.params) for t in trajs])
-        same = regenerated == entry["splits"][split]["hash"]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DataHashWarning)  # the report line says it
+            data = load_training_set(name, split, workers=workers, directory=directory, progress=progress)
+        same = data.data_hash == data.manifest_hash
         verdicts.append(f"{split} {'matches' if same else 'differs from'} the manifest")
     seconds = time.perf_counter() - start
     return (
