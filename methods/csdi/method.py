@@ -23,17 +23,22 @@ Our choices, for this data:
   windows of the same length. The ``paper`` profile uses one window of 1000 steps.
 * Optimisation uses the shared AdamW loop with cosine decay (the reference: Adam with
   x0.1 steps at 75% and 90% of training) and keeps the epoch of lowest validation loss.
-* ``cpu`` reductions (2 CPU cores): 2 residual layers, 32 channels, time embedding 32,
-  windows of 100 steps without overlap, 3 samples (1 for Lorenz-96), 15 epochs (fewer
-  for the 5- and 20-dimensional systems, whose epochs cost more); heads,
-  schedule, steps and feature embedding are the reference's.
+* ``cpu`` reductions (2 CPU cores): 32 channels, time embedding 32, windows of 100 steps
+  without overlap, 3 samples (1 for Lorenz-96), 40 epochs (fewer for the 5- and
+  20-dimensional systems, whose epochs cost more) and no dropout in the transformers; layers,
+  heads, schedule, steps and feature embedding are the reference's. Dropout (torch's 0.1 in
+  the reference) costs half of a CPU training step (the random masks over the attention
+  weights, and it rules out the fused attention kernel) and only slows an under-trained
+  network further.
 
-The ``cpu`` budget leaves the network under-trained: it does not yet use the observations
-next to a gap (``benchmarks/error_by_gap.py``) and trails linear interpolation. Rossler
-validation trials val[20:28] (``benchmarks/tune_on_validation.py --methods csdi``): RMSE
-5.06 at 15 epochs, 4.51 with the reference's 4 layers, 2.74 at 45 epochs (validation loss
-0.168 -> 0.056, 11 minutes on one core), 4.99 with half the training masks in the
-benchmark's pattern (``protocol_share`` 0.5).
+How the ``cpu`` budget was chosen, on Rossler validation trials val[20:28] only
+(``benchmarks/tune_on_validation.py --methods csdi``; linear interpolation 1.87 there):
+RMSE 5.06 with 2 layers and 15 epochs (the previous profile, validation loss 0.168), 4.51
+with 4 layers, 2.74 at 45 epochs, 2.44 with 2 layers, 60 epochs and no dropout (8 min on one
+core, loss 0.038), **2.33 with 4 layers, 40 epochs and no dropout** (10 min, loss 0.025, this
+profile), 2.22 with half the training masks in the benchmark's pattern (``protocol_share``
+0.5; within the trials' spread, so the reference's "random" strategy stays). Every increase
+in training lowered the error; the budget, not the design, is what the ``cpu`` profile lacks.
 
 At observed entries the reconstruction (and every sample) is the observation itself, as
 imputation keeps what is observed; elsewhere the point estimate is the per-entry median of
@@ -57,6 +62,7 @@ _REFERENCE = {
     "layers": 4,
     "channels": 64,
     "heads": 8,
+    "dropout": 0.1,
     "step_emb": 128,
     "time_emb": 128,
     "feature_emb": 16,
@@ -76,7 +82,7 @@ class CSDI(Method):
     """CSDI imputation of the state channels; returns the samples and their median."""
 
     name = "csdi"
-    version = "2"
+    version = "3"
     capabilities = Capabilities(probabilistic=True, needs_torch=True, trainable=True)
     profiles = {
         "smoke": {
@@ -100,7 +106,7 @@ class CSDI(Method):
         },
         "cpu": {
             **_REFERENCE,
-            "layers": 2,
+            "dropout": 0.0,
             "channels": 32,
             "time_emb": 32,
             "window": 100,
@@ -109,16 +115,16 @@ class CSDI(Method):
             "n_train": 900,
             "n_val": 20,
             "windows_per_traj": 1,
-            # an epoch budget (about 5 minutes of 2 CPU cores), not a wall clock, so the
+            # an epoch budget (about 10 minutes of one CPU core), not a wall clock, so the
             # cached network does not depend on the machine's load; an epoch costs about
             # in proportion to the state dimension (the feature transformer's tokens)
-            "epochs": 15,
-            "patience": 15,
+            "epochs": 40,
+            "patience": 40,
             "max_seconds": None,
-            # Lorenz-96's 20 features make each denoising pass about 7x a 3-feature one
-            # (about 45 s per trial with 3 samples on one core): one sample keeps the 60 test
-            # trials near 15 minutes; the point estimate is then that sample
-            "per_system": {"hyper5d": {"epochs": 9}, "lorenz96": {"epochs": 3, "n_samples": 1}},
+            # Lorenz-96's 20 features make each pass about 5x a 3-feature one: 8 epochs keep
+            # its training near the others', and one sample keeps its 60 test trials near
+            # 15 minutes (the point estimate is then that sample)
+            "per_system": {"hyper5d": {"epochs": 28}, "lorenz96": {"epochs": 8, "n_samples": 1}},
         },
         "paper": {
             **_REFERENCE,
@@ -151,6 +157,7 @@ class CSDI(Method):
                 c["step_emb"],
                 c["time_emb"],
                 c["feature_emb"],
+                c["dropout"],
             ),
         ).to(device)
         self.schedule = QuadSchedule(c["beta_start"], c["beta_end"], c["steps"], device)

@@ -30,10 +30,16 @@ def _conv1x1(c_in: int, c_out: int, zero: bool = False) -> nn.Conv1d:
     return conv
 
 
-def _transformer(channels: int, heads: int) -> nn.TransformerEncoderLayer:
-    """One transformer encoder layer: d_model = channels, feed-forward 64, GELU (reference)."""
+def _transformer(channels: int, heads: int, dropout: float) -> nn.TransformerEncoderLayer:
+    """One transformer encoder layer: d_model = channels, feed-forward 64, GELU (reference;
+    its dropout is torch's default 0.1)."""
     return nn.TransformerEncoderLayer(
-        d_model=channels, nhead=heads, dim_feedforward=64, activation="gelu", batch_first=True
+        d_model=channels,
+        nhead=heads,
+        dim_feedforward=64,
+        dropout=dropout,
+        activation="gelu",
+        batch_first=True,
     )
 
 
@@ -53,14 +59,14 @@ class ResidualBlock(nn.Module):
     """Step embedding added; transformer over time, then over features; gated activation
     with the side information; output split into residual and skip."""
 
-    def __init__(self, side_dim: int, channels: int, emb_dim: int, heads: int) -> None:
+    def __init__(self, side_dim: int, channels: int, emb_dim: int, heads: int, dropout: float) -> None:
         super().__init__()
         self.step_proj = nn.Linear(emb_dim, channels)
         self.cond_proj = _conv1x1(side_dim, 2 * channels)
         self.mid_proj = _conv1x1(channels, 2 * channels)
         self.out_proj = _conv1x1(channels, 2 * channels)
-        self.time_layer = _transformer(channels, heads)
-        self.feature_layer = _transformer(channels, heads)
+        self.time_layer = _transformer(channels, heads, dropout)
+        self.feature_layer = _transformer(channels, heads, dropout)
 
     def forward(
         self, x: torch.Tensor, cond: torch.Tensor, emb: torch.Tensor
@@ -96,6 +102,7 @@ class CSDINet(nn.Module):
         step_emb: int,
         time_emb: int,
         feature_emb: int,
+        dropout: float = 0.1,
     ) -> None:
         super().__init__()
         self.time_emb = time_emb
@@ -105,7 +112,9 @@ class CSDINet(nn.Module):
         side_dim = time_emb + feature_emb + 1
         self.step_embedding = StepEmbedding(step_emb)
         self.input_proj = _conv1x1(2, channels)
-        self.blocks = nn.ModuleList(ResidualBlock(side_dim, channels, step_emb, heads) for _ in range(layers))
+        self.blocks = nn.ModuleList(
+            ResidualBlock(side_dim, channels, step_emb, heads, dropout) for _ in range(layers)
+        )
         self.head = nn.Sequential(_conv1x1(channels, channels), nn.ReLU(), _conv1x1(channels, 1, zero=True))
 
     def condition(self, cond_mask: torch.Tensor) -> list[torch.Tensor]:
