@@ -41,7 +41,7 @@ def main() -> None:
     val = load_validation_trials(args.system)
     for name in args.methods.split(","):
         cls = get_method(name)
-        config = {**cls.default_config("cpu", system), **overrides}
+        config = cls.configure("cpu", system, overrides)
         if "progress" in config:  # a key only where the method has one: it is part of some fit identities
             config["progress"] = False
         held_out = list(range(int(config.get("n_val", 0)), int(config.get("n_val", 0)) + args.trials))

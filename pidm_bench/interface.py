@@ -172,6 +172,22 @@ class Method(ABC):
             config.update(overrides.get(system.name, {}))
         return config
 
+    @classmethod
+    def configure(
+        cls, profile: str, system: System | None = None, overrides: dict[str, Any] | None = None
+    ) -> dict[str, Any]:
+        """``default_config(profile, system)`` updated by ``overrides`` (``--set``). A whole
+        number given for a setting whose default is a float becomes that float, so
+        ``--set dropout=0`` names the same configuration, and the same cached model, as a
+        profile's ``0.0``."""
+        config = cls.default_config(profile, system)
+        for key, value in (overrides or {}).items():
+            default = config.get(key)
+            if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+                value = float(value)
+            config[key] = value
+        return config
+
     def fit_identity(self) -> dict[str, Any]:
         """What determines the fitted state: the runner caches trained models under a hash
         of this plus the training data hash. Methods whose variants share one trained model

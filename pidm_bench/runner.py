@@ -277,7 +277,7 @@ def run_system(spec: RunSpec, system: str) -> dict[str, Any]:
     setup_error = None
     try:
         cls = entry.load()
-        config = {**cls.default_config(spec.profile, sys_), **spec.overrides}
+        config = cls.configure(spec.profile, sys_, spec.overrides)
         chash = config_hash({"config": config, "version": cls.version})
         oracle, labels = cls.capabilities.oracle, cls.capabilities.labels()
         provenance.update({"method_class_version": cls.version, "config": config})

@@ -305,3 +305,20 @@ def test_paired_p_values_are_holm_adjusted_within_a_condition(results_dir):
     tested = stats.dropna(subset=["p_vs_reference"])
     assert len(tested) == 2 and (tested["p_holm"] >= tested["p_vs_reference"]).all()
     assert (tested["p_holm"] > tested["p_vs_reference"]).any()
+
+
+def test_a_whole_number_override_of_a_float_setting_names_the_profiles_configuration():
+    """``--set dropout=0`` parses to the integer 0; the run must still hash (and reuse the
+    cached model of) the profile's ``0.0``, while a real change hashes differently."""
+    from methods.csdi import CSDI
+    from pidm_bench.cli import parse_overrides
+    from pidm_bench.provenance import config_hash
+    from pidm_bench.systems import get_system
+
+    system = get_system("rossler")
+    profile = CSDI.default_config("cpu", system)
+    same = CSDI.configure("cpu", system, parse_overrides(["dropout=0", "epochs=40"]))
+    assert isinstance(same["dropout"], float)
+    assert config_hash(same) == config_hash(profile)
+    assert config_hash(CSDI.configure("cpu", system, parse_overrides(["dropout=1"]))) != config_hash(profile)
+    assert CSDI.configure("cpu", system, {"progress": True})["progress"] is True  # new keys pass through
