@@ -38,7 +38,10 @@ with 4 layers, 2.74 at 45 epochs, 2.44 with 2 layers, 60 epochs and no dropout (
 core, loss 0.038), **2.33 with 4 layers, 40 epochs and no dropout** (10 min, loss 0.025, this
 profile), 2.22 with half the training masks in the benchmark's pattern (``protocol_share``
 0.5; within the trials' spread, so the reference's "random" strategy stays). Every increase
-in training lowered the error; the budget, not the design, is what the ``cpu`` profile lacks.
+in training lowered the error there. Lorenz-63 does not follow: its best validation loss
+stays at 0.14 (Rossler 0.025), RMSE 7.25 on val[20:28] against linear interpolation's 5.60,
+and windows of 50 steps change nothing (7.23); the network has not learnt to use the
+observations next to a gap there (``benchmarks/error_by_gap.py --system lorenz63``).
 
 At observed entries the reconstruction (and every sample) is the observation itself, as
 imputation keeps what is observed; elsewhere the point estimate is the per-entry median of

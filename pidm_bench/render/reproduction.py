@@ -38,9 +38,10 @@ COLUMN_NOTES = {
     "csdi": (
         "csdi",
         "the paper's CSDI was a reduced time-only transformer whose parameter channels were "
-        "never trained; its RMSE exceeds the attractor size. Ours at the cpu budget (2 layers, "
-        "15 epochs, about 2% of the reference's optimiser steps) does not use the observations "
-        "next to a gap (benchmarks/error_by_gap.py) and trails linear interpolation",
+        "never trained; its RMSE exceeds the attractor size. Ours at the cpu budget (the "
+        "reference's 4 layers at half its width, 40 epochs of 100-step windows against the "
+        "reference's 200) still trails linear interpolation: it uses the observations next to "
+        "a gap on Rossler but not on Lorenz-63 (benchmarks/error_by_gap.py)",
     ),
     "gru-ode": (
         "gru-ode",
