@@ -148,8 +148,15 @@ def pending_trials(spec: RunSpec, chash: str, ts: TestSet, n: int) -> list[int]:
     """The first ``n`` trials of ``ts`` that have no record yet for this method configuration."""
     path = results_file(spec.results_dir, spec.profile, spec.name, ts.system.name, ts.split)
     done = {trial_key(r) for r in read_records(path)}
-    prefix = (spec.name, chash, ts.sha256, ts.system.name, ts.split, ts.protocol)
-    return [i for i in range(n) if (*prefix, i) not in done]
+    stub = {
+        "method": spec.name,
+        "config_hash": chash,
+        "provenance": {"dataset_sha256": ts.sha256},
+        "system": ts.system.name,
+        "split": ts.split,
+        "protocol": ts.protocol,
+    }
+    return [i for i in range(n) if trial_key({**stub, "trial": i}) not in done]
 
 
 class _ConditionRun:
