@@ -3,7 +3,8 @@ the full DDPM sampler and the strided sampler, at the ``cpu`` profile's network 
 
 Plain script (no dataset needed; untrained weights time the same as trained ones):
 
-    python benchmarks/bench_pidm_dp.py [--system lorenz63] [--trials 30] [--threads 2]
+    python benchmarks/bench_pidm_dp.py [--system lorenz63] [--trials 30] [--threads 2] \
+        [--set widths=[32,64,128]]
 
 Targets of the ``cpu`` profile on 2 cores: training about 5 minutes per system and
 reconstructing 30 trials in about a minute with the strided sampler.
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from typing import Any
 
 import numpy as np
 import torch
@@ -25,6 +27,7 @@ from methods.pidm_dp.method import PIDMDP, build_network
 from methods.pidm_dp.sampler import GuidedSampler
 from methods.pidm_dp.training import eps_loss
 from methods.pidm_dp.unet import count_parameters
+from pidm_bench.cli import parse_overrides
 from pidm_bench.data.normalisation import Normalisation
 from pidm_bench.systems import get_system
 
@@ -37,9 +40,9 @@ def _normalisation(system) -> Normalisation:
     return Normalisation(2 * box[:, 0] - 5, 2 * box[:, 1] + 5, ranges[:, 0], ranges[:, 1])
 
 
-def bench(system_name: str, profile: str, trials: int, ddpm_steps: int) -> None:
+def bench(system_name: str, profile: str, trials: int, ddpm_steps: int, overrides: dict[str, Any]) -> None:
     system = get_system(system_name)
-    config = PIDMDP.default_config(profile, system)
+    config = PIDMDP.configure(profile, system, overrides)
     channels = system.state_dim + system.param_dim
     net = build_network(config, channels)
     schedule = Schedule(config["T"], config["beta_start"], config["beta_end"])
@@ -92,9 +95,10 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=30)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--ddpm-steps", type=int, default=20, help="DDPM steps actually timed")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a profile override")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    bench(args.system, args.profile, args.trials, args.ddpm_steps)
+    bench(args.system, args.profile, args.trials, args.ddpm_steps, parse_overrides(args.set))
 
 
 if __name__ == "__main__":

@@ -61,6 +61,7 @@ def main() -> None:
                     "val_trials": held_out,
                     "rmse_mean": round(float(rmse.mean()), 4),
                     "rmse_std": round(float(rmse.std(ddof=1)), 4),
+                    "rmse_per_trial": [round(float(r), 3) for r in rmse],  # paired comparisons
                     "reconstruct_seconds": round(seconds, 1),
                     "fit_seconds": fit.get("fit_seconds"),
                     "fit_cached": fit.get("cached"),

@@ -67,6 +67,14 @@ def wilcoxon_paired(a: np.ndarray, b: np.ndarray) -> float:
     return float(stats.wilcoxon(a[keep], b[keep], alternative="two-sided").pvalue)
 
 
+def welch_from_summary(mean_a: float, std_a: float, n_a: int, mean_b: float, std_b: float, n_b: int) -> float:
+    """Two-sided Welch t-test p-value from two samples' means, stds (ddof 1) and sizes: how
+    a published mean +- std is compared with ours when only the summary was published."""
+    if min(n_a, n_b) < 2 or not np.all(np.isfinite([mean_a, std_a, mean_b, std_b])):
+        return float("nan")
+    return float(stats.ttest_ind_from_stats(mean_a, std_a, n_a, mean_b, std_b, n_b, equal_var=False).pvalue)
+
+
 def holm(p_values: list[float]) -> list[float]:
     """Holm-Bonferroni step-down adjusted p-values: the k-th smallest of m is multiplied by
     m - k + 1, made monotone, capped at 1 (scipy has no Holm; NaNs pass through uncounted)."""

@@ -6,7 +6,7 @@ from scipy import stats
 from scipy.integrate import solve_ivp
 
 from pidm_bench.lyapunov import max_lyapunov
-from pidm_bench.statistics import holm, summarise, wilcoxon_paired
+from pidm_bench.statistics import holm, summarise, welch_from_summary, wilcoxon_paired
 from pidm_bench.systems import get_system
 
 
@@ -72,3 +72,11 @@ def test_holm_step_down():
     statsmodels = pytest.importorskip("statsmodels.stats.multitest")
     p = np.random.default_rng(1).uniform(0, 0.2, 12)
     np.testing.assert_allclose(holm(p.tolist()), statsmodels.multipletests(p, method="holm")[1])
+
+
+def test_welch_from_summary_is_scipys_welch_test_on_the_samples():
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(5.0, 2.0, 30), rng.normal(4.0, 3.0, 10)
+    from_summary = welch_from_summary(a.mean(), a.std(ddof=1), len(a), b.mean(), b.std(ddof=1), len(b))
+    assert from_summary == pytest.approx(stats.ttest_ind(a, b, equal_var=False).pvalue, rel=1e-12)
+    assert np.isnan(welch_from_summary(1.0, 0.5, 1, 2.0, 0.5, 30))

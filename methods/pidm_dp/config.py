@@ -146,20 +146,21 @@ _CPU: dict[str, Any] = {
     **_PAPER,
     "widths": [16, 32, 64],
     "time_dim": 64,
-    "n_train": 600,
     "n_val": 50,
-    "epochs": 36,
+    # 70 epochs of the paper's 900 trajectories: about 4.5 minutes with 2 threads
+    # (benchmarks/bench_pidm_dp.py); a wider network in the same time learnt no better.
+    "epochs": 70,
     "lr": 2e-3,
     "max_train_seconds": None,  # epochs, not a wall clock, fix the cached network (see tuning doc)
     "sampler": "strided",
-    "steps": 100,
+    "steps": 200,
     "eta": 1.0,
     # The output 1x1 convolution maps widths[0] features to the channels at every time
     # index, so widths[0] below the channel count caps the rank of eps_theta: Lorenz-96's
     # 21 channels through 16 features left a validation eps-MSE of 0.41 (0.03-0.06 for the
     # other systems) and samples no better than noise. 24 is the smallest multiple of the
-    # 8 GroupNorm groups above 21.
-    "per_system": {"lorenz96": {"widths": [24, 48, 96]}},
+    # 8 GroupNorm groups above 21; the wider network costs 1.7x per step, hence fewer epochs.
+    "per_system": {"lorenz96": {"widths": [24, 48, 96], "epochs": 45}},
 }
 
 _SMOKE: dict[str, Any] = {

@@ -14,14 +14,16 @@ import pandas as pd
 from pidm_bench.render.aggregate import condition_row, condition_stats, truth_mle
 from pidm_bench.render.formats import MISSING, fmt, write_table
 from pidm_bench.results import load_records
+from pidm_bench.statistics import welch_from_summary
 
 # What each of the paper's columns corresponds to here, and why the numbers can differ.
 COLUMN_NOTES = {
     "pidm-dp": (
         "pidm-dp",
-        "our cpu profile is a smaller network and a strided sampler (paper: 2.9M "
-        "parameters, 1000 DDPM steps on a P100); the paper's code guided with the "
-        "previous step's t and had no 1e4 rule",
+        "our cpu profile is a 215k-parameter network (Lorenz-96: 419k) trained for 70 "
+        "epochs (45) and a 200-step strided sampler (paper: 2.9M parameters, up to 80 "
+        "epochs, 1000 DDPM steps on a P100); the paper's code guided with the previous "
+        "step's t and had no 1e4 rule",
     ),
     "pure-ai": (
         "ddpm-prior",
@@ -59,6 +61,9 @@ GENERAL_NOTES = [
     "Lyapunov: the paper re-integrated each method's ODE for 8,000-20,000 steps from the reconstructed "
     "first point; ours is the Rosenstein estimate on the reconstruction itself.",
     "MAPE CI: the paper's '95% CI' is sem x t(0.975, n-1); ours is a BCa bootstrap.",
+    "p (Welch): two-sided Welch t-test of our RMSE mean +- std (ddof 1, our N) against the paper's "
+    "published mean +- std and N (30 in the main table, 10 in the SOA table); a large p means the "
+    "paper's mean is within what our spread allows. The paper's trials are not ours, so no paired test.",
 ]
 
 
@@ -83,6 +88,7 @@ def reproduction_rows(records: list[dict]) -> tuple[list[str], list[list[str]]]:
         "ours (method)",
         "ours",
         "ratio",
+        "p (Welch)",
         "known differences",
     ]
     rows = []
@@ -91,8 +97,17 @@ def reproduction_rows(records: list[dict]) -> tuple[list[str], list[list[str]]]:
             for column in paper[table]["columns"]:
                 ours_method, note = COLUMN_NOTES[column]
                 value = _ours(stats, ours_method, row["system"], row["split"], "rmse_mean")
-                published = row[column][0]
+                published, published_std = row[column]
                 ratio = value / published if np.isfinite(value) else float("nan")
+                n = _ours(stats, ours_method, row["system"], row["split"], "n")
+                p = welch_from_summary(
+                    value,
+                    _ours(stats, ours_method, row["system"], row["split"], "rmse_std"),
+                    int(n) if np.isfinite(n) else 0,
+                    published,
+                    published_std,
+                    int(paper[table]["n_trials"]),
+                )
                 rows.append(
                     [
                         table,
@@ -103,6 +118,7 @@ def reproduction_rows(records: list[dict]) -> tuple[list[str], list[list[str]]]:
                         ours_method,
                         fmt(value),
                         fmt(ratio, 2),
+                        "<0.001" if p < 0.001 else fmt(p, 3),
                         note,
                     ]
                 )
@@ -124,6 +140,7 @@ def reproduction_rows(records: list[dict]) -> tuple[list[str], list[list[str]]]:
                     ours_method,
                     fmt(value, 3),
                     MISSING,
+                    MISSING,
                     note,
                 ]
             )
@@ -139,6 +156,7 @@ def reproduction_rows(records: list[dict]) -> tuple[list[str], list[list[str]]]:
                 "pidm-dp",
                 fmt(value, 2),
                 fmt(value / row["mape"], 2) if np.isfinite(value) else MISSING,
+                MISSING,
                 "median of the first 300 steps of the parameter channels, as the paper",
             ]
         )
