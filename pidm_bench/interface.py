@@ -153,6 +153,9 @@ class Method(ABC):
     version: ClassVar[str] = "1"
     capabilities: ClassVar[Capabilities] = Capabilities()
     profiles: ClassVar[dict[str, dict[str, Any]]] = {p: {} for p in PROFILES}
+    # settings that only ``reconstruct`` reads (number of samples, window stride): left out
+    # of ``fit_identity``, so changing one reuses the trained model instead of retraining
+    sampling_keys: ClassVar[frozenset[str]] = frozenset()
 
     def __init__(self, system: System, config: dict[str, Any] | None = None, device: str = "cpu") -> None:
         self.system = system
@@ -192,7 +195,8 @@ class Method(ABC):
         """What determines the fitted state: the runner caches trained models under a hash
         of this plus the training data hash. Methods whose variants share one trained model
         (PIDM-DP and its ablations) return only the training part of the configuration."""
-        return {"method": self.name, "version": self.version, "config": self.config}
+        config = {k: v for k, v in self.config.items() if k not in self.sampling_keys}
+        return {"method": self.name, "version": self.version, "config": config}
 
     def fit(self, data: TrainingData) -> dict[str, Any]:
         """Learn from the training split; returns a dict of training facts (epochs, losses)."""

@@ -164,3 +164,11 @@ def test_esn_beats_linear_interpolation_where_its_forecast_spans_the_gaps():
     esn.fit(data)
     linear = LinearInterp(system, {}).reconstruct(batch).states
     assert _rmse(esn.reconstruct(batch).states, truth) < 0.85 * _rmse(linear, truth)
+
+
+def test_csdi_sampling_settings_reuse_the_trained_network():
+    """More samples or another stride must not retrain CSDI; a training setting must."""
+    base = CSDI.configure("smoke", SYSTEM)
+    identity = CSDI(SYSTEM, base).fit_identity()
+    assert CSDI(SYSTEM, {**base, "n_samples": 9, "stride": 25}).fit_identity() == identity
+    assert CSDI(SYSTEM, {**base, "epochs": base["epochs"] + 1}).fit_identity() != identity

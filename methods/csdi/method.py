@@ -42,6 +42,11 @@ in training lowered the error there. Lorenz-63 does not follow: its best validat
 stays at 0.14 (Rossler 0.025), RMSE 7.25 on val[20:28] against linear interpolation's 5.60,
 and windows of 50 steps change nothing (7.23); the network has not learnt to use the
 observations next to a gap there (``benchmarks/error_by_gap.py --system lorenz63``).
+On the same Lorenz-63 trials, two changes each helped and together tie linear
+interpolation: 9 samples instead of 3 (6.31), every training mask in the benchmark's
+pattern (``protocol_share`` 1.0: 6.22, validation loss 0.173) and both (5.58 against
+5.60). Nine samples triple the reconstruction time (about 38 s per trial on one core, 40
+minutes per system for the 60 test trials), which is why the profile has not taken them yet.
 
 At observed entries the reconstruction (and every sample) is the observation itself, as
 imputation keeps what is observed; elsewhere the point estimate is the per-entry median of
@@ -87,6 +92,7 @@ class CSDI(Method):
     name = "csdi"
     version = "3"
     capabilities = Capabilities(probabilistic=True, needs_torch=True, trainable=True)
+    sampling_keys = frozenset({"n_samples", "stride"})
     profiles = {
         "smoke": {
             **_REFERENCE,
