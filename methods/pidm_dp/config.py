@@ -160,7 +160,12 @@ _CPU: dict[str, Any] = {
     # 21 channels through 16 features left a validation eps-MSE of 0.41 (0.03-0.06 for the
     # other systems) and samples no better than noise. 24 is the smallest multiple of the
     # 8 GroupNorm groups above 21; the wider network costs 1.7x per step, hence fewer epochs.
-    "per_system": {"lorenz96": {"widths": [24, 48, 96], "epochs": 45}},
+    "per_system": {
+        "lorenz96": {"widths": [24, 48, 96], "epochs": 45},
+        # batches of 16: twice the optimiser steps in about the same time; on Rabinovich-
+        # Fabrikant validation trials 0.171 against 0.191 with 32 (tried on no other system)
+        "rabinovich_fabrikant": {"batch_size": 16},
+    },
 }
 
 _SMOKE: dict[str, Any] = {
