@@ -21,9 +21,9 @@ COLUMN_NOTES = {
     "pidm-dp": (
         "pidm-dp",
         "our cpu profile is a 215k-parameter network (Lorenz-96: 419k) trained for 70 "
-        "epochs (45) and a 200-step strided sampler (paper: 2.9M parameters, up to 80 "
-        "epochs, 1000 DDPM steps on a P100); the paper's code guided with the previous "
-        "step's t and had no 1e4 rule",
+        "epochs (45) in batches of 16 and a 200-step strided sampler (paper: 2.9M "
+        "parameters, up to 80 epochs of batch 32, 1000 DDPM steps on a P100); the paper's "
+        "code guided with the previous step's t and had no 1e4 rule",
     ),
     "pure-ai": (
         "ddpm-prior",
