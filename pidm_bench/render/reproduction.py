@@ -96,17 +96,21 @@ def reproduction_rows(records: list[dict]) -> tuple[list[str], list[list[str]]]:
         for row in paper[table]["rows"]:
             for column in paper[table]["columns"]:
                 ours_method, note = COLUMN_NOTES[column]
-                value = _ours(stats, ours_method, row["system"], row["split"], "rmse_mean")
+                ours = condition_row(stats, ours_method, row["system"], row["split"])
+                value = float("nan") if ours is None else float(ours["rmse_mean"])
                 published, published_std = row[column]
                 ratio = value / published if np.isfinite(value) else float("nan")
-                n = _ours(stats, ours_method, row["system"], row["split"], "n")
-                p = welch_from_summary(
-                    value,
-                    _ours(stats, ours_method, row["system"], row["split"], "rmse_std"),
-                    int(n) if np.isfinite(n) else 0,
-                    published,
-                    published_std,
-                    int(paper[table]["n_trials"]),
+                p = (
+                    float("nan")
+                    if ours is None  # the RMSE summary is over the trials that did not fail
+                    else welch_from_summary(
+                        value,
+                        float(ours["rmse_std"]),
+                        int(ours["n"] - ours["failed"]),
+                        published,
+                        published_std,
+                        int(paper[table]["n_trials"]),
+                    )
                 )
                 rows.append(
                     [
