@@ -32,6 +32,7 @@ from pidm_bench.data.normalisation import Normalisation
 from pidm_bench.systems import get_system
 
 L = 1000
+WARMUP_STEPS = 5
 
 
 def _normalisation(system) -> Normalisation:
@@ -40,7 +41,9 @@ def _normalisation(system) -> Normalisation:
     return Normalisation(2 * box[:, 0] - 5, 2 * box[:, 1] + 5, ranges[:, 0], ranges[:, 1])
 
 
-def bench(system_name: str, profile: str, trials: int, ddpm_steps: int, overrides: dict[str, Any]) -> None:
+def bench(
+    system_name: str, profile: str, trials: int, ddpm_steps: int, train_steps: int, overrides: dict[str, Any]
+) -> None:
     system = get_system(system_name)
     config = PIDMDP.configure(profile, system, overrides)
     channels = system.state_dim + system.param_dim
@@ -48,18 +51,25 @@ def bench(system_name: str, profile: str, trials: int, ddpm_steps: int, override
     schedule = Schedule(config["T"], config["beta_start"], config["beta_end"])
     print(f"{system_name} {profile}: {count_parameters(net)} parameters, threads {torch.get_num_threads()}")
 
-    optimiser = torch.optim.AdamW(net.parameters(), lr=2e-4)
+    optimiser = torch.optim.AdamW(net.parameters(), lr=config["lr"], weight_decay=config["weight_decay"])
     x0 = torch.rand(config["batch_size"], channels, L) * 2 - 1
-    start, n_steps = time.perf_counter(), 5
-    for _ in range(n_steps):
+
+    def train_step() -> None:  # as the training loop does it, clipping included
         loss = eps_loss(net, schedule, x0, torch.randint(0, config["T"], (len(x0),)), torch.randn_like(x0))
-        optimiser.zero_grad()
+        optimiser.zero_grad(set_to_none=True)
         loss.backward()
+        torch.nn.utils.clip_grad_norm_(net.parameters(), config["grad_clip"])
         optimiser.step()
-    per_step = (time.perf_counter() - start) / n_steps
+
+    for _ in range(WARMUP_STEPS):  # the first steps allocate, and would overstate the cost
+        train_step()
+    start = time.perf_counter()
+    for _ in range(train_steps):
+        train_step()
+    per_step = (time.perf_counter() - start) / train_steps
     epoch = per_step * int(np.ceil(config["n_train"] / config["batch_size"]))
     print(
-        f"  train: {per_step:.2f} s per batch of {len(x0)}; {epoch:.0f} s per epoch of "
+        f"  train: {per_step:.3f} s per batch of {len(x0)}; {epoch:.0f} s per epoch of "
         f"{config['n_train']}; {config['epochs']} epochs ~ {epoch * config['epochs'] / 60:.1f} min"
     )
 
@@ -95,10 +105,12 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=30)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--ddpm-steps", type=int, default=20, help="DDPM steps actually timed")
+    parser.add_argument("--train-steps", type=int, default=50, help="training steps timed (after 5 untimed)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a profile override")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    bench(args.system, args.profile, args.trials, args.ddpm_steps, parse_overrides(args.set))
+    overrides = parse_overrides(args.set)
+    bench(args.system, args.profile, args.trials, args.ddpm_steps, args.train_steps, overrides)
 
 
 if __name__ == "__main__":

@@ -182,6 +182,8 @@ def test_injected_nan_and_exception_fall_back_and_are_counted(trained, observed)
     method = _variant(PIDMDP, trained)
     out = method.reconstruct(batch, hook=nan_in_trial_0)
     assert [d["guidance_skipped_nonfinite"] for d in out.diagnostics] == [1, 0, 0, 0]
+    step_2_t = strided_steps(method.schedule.T, method.config["steps"])[2]
+    assert [d["guidance_last_skip_t"] for d in out.diagnostics] == [step_2_t, -1, -1, -1]
     assert np.all(np.isfinite(out.states))
     out = method.reconstruct(batch, hook=raise_at_step_3)
     assert [d["guidance_fallbacks"] for d in out.diagnostics] == [1] * N_TRIALS

@@ -47,6 +47,12 @@ interpolation: 9 samples instead of 3 (6.31), every training mask in the benchma
 pattern (``protocol_share`` 1.0: 6.22, validation loss 0.173) and both (5.58 against
 5.60). Nine samples triple the reconstruction time (about 38 s per trial on one core, 40
 minutes per system for the 60 test trials), which is why the profile has not taken them yet.
+Overlapping windows (``stride`` 50, each index from the window it is most central in) do
+not help: 7.25 with the profile's network, 6.26 with the ``protocol_share`` 1.0 one, at
+twice the sampling time; so the error is not at the windows' edges. Trial by trial that
+network is 0.3-1.3 above linear interpolation on all eight (1.4-1.9 where linear
+interpolation has 1.1-1.3, 9.8-12.5 where it has 8.4-11.6): it is uniformly behind, not
+failing on a few trials.
 
 At observed entries the reconstruction (and every sample) is the observation itself, as
 imputation keeps what is observed; elsewhere the point estimate is the per-entry median of

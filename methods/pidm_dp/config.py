@@ -147,7 +147,7 @@ _CPU: dict[str, Any] = {
     "widths": [16, 32, 64],
     "time_dim": 64,
     "n_val": 50,
-    # 70 epochs of the paper's 900 trajectories: about 6-7 minutes with 2 threads
+    # 70 epochs of the paper's 900 trajectories: 4.9-5.3 minutes with 2 threads
     # (benchmarks/bench_pidm_dp.py); a wider network in the same time learnt no better.
     "epochs": 70,
     # batches of 16: twice the optimiser steps of the paper's 32 in about the same time;

@@ -12,8 +12,10 @@ switch (``point``):
 
 Non-finite losses or gradients skip the guidance of that trial for that step; any
 exception in the guidance falls back to the plain step for the whole batch (paper
-section 4.6). Both are counted per trial. ``hook`` (tests only) may rewrite the
-per-trial loss or raise, to exercise those paths.
+section 4.6). Both are counted per trial, and ``guidance_last_skip_t`` keeps the least
+diffusion step t at which a trial's guidance was skipped (-1: never): skips confined to
+large t are the noisy early steps, where x0-hat is far off the attractor. ``hook``
+(tests only) may rewrite the per-trial loss or raise, to exercise those paths.
 """
 
 from __future__ import annotations
@@ -96,7 +98,9 @@ class GuidedSampler:
             if self.s.phy_cutoff is not None
             else torch.zeros_like(finite)
         )
-        counts["guidance_skipped_nonfinite"] += (~finite).cpu().numpy()
+        skipped = (~finite).cpu().numpy()
+        counts["guidance_skipped_nonfinite"] += skipped
+        counts["guidance_last_skip_t"][skipped] = t  # t falls step by step: the last is the least
         counts["guidance_phy_cutoff"] += cut.cpu().numpy()
         keep = (finite & ~cut).view(-1, 1, 1)
         g = torch.where(keep, torch.nan_to_num(g, nan=0.0, posinf=0.0, neginf=0.0), torch.zeros_like(g))
@@ -131,6 +135,7 @@ class GuidedSampler:
             k: np.zeros(n, dtype=np.int64)
             for k in ("guidance_fallbacks", "guidance_skipped_nonfinite", "guidance_phy_cutoff")
         }
+        counts["guidance_last_skip_t"] = np.full(n, -1, dtype=np.int64)  # -1: never skipped
         x = _noise(shape, generators, next(self.model.parameters()))
         nexts = self.times[1:] + [-1]
         bar = tqdm(

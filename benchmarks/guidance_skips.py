@@ -1,0 +1,68 @@
+"""Where in the reverse process PIDM-DP's guidance is skipped as non-finite, on validation
+trials (never the frozen test files), with the network the ``cpu`` profile caches:
+
+    python benchmarks/guidance_skips.py --system rabinovich_fabrikant --trials 8
+
+A loss hook counts, at every sampler step, the trials whose guidance loss is not finite;
+each trial's skip count and least skipped t (``guidance_last_skip_t``) come from the
+method's own diagnostics, which also count non-finite gradients.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import torch
+
+from methods.pidm_dp.diffusion import strided_steps
+from pidm_bench.batching import make_batch
+from pidm_bench.cli import parse_overrides
+from pidm_bench.data.api import load_validation_trials
+from pidm_bench.registry import get_method
+from pidm_bench.runner import fit_or_load
+from pidm_bench.systems import get_system
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--system", default="rabinovich_fabrikant")
+    parser.add_argument("--method", default="pidm-dp")
+    parser.add_argument("--trials", type=int, default=8)
+    parser.add_argument("--every", type=int, default=10, help="print every n-th sampler step")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    args = parser.parse_args()
+
+    system = get_system(args.system)
+    cls = get_method(args.method)
+    config = cls.configure("cpu", system, parse_overrides(args.set))
+    config["progress"] = False
+    method = cls(system, config)
+    fit_or_load(method, args.system, progress=False)
+    val = load_validation_trials(args.system)
+    held_out = list(range(int(config["n_val"]), int(config["n_val"]) + args.trials))
+
+    nonfinite: dict[int, int] = {}
+
+    def count(step: int, total: torch.Tensor) -> torch.Tensor:
+        nonfinite[step] = int((~torch.isfinite(total)).sum())
+        return total
+
+    rec = method.reconstruct(make_batch(val, held_out), hook=count)
+    rmse = np.sqrt(np.mean((rec.states - val.states[held_out]) ** 2, axis=(1, 2)))
+    times = (
+        strided_steps(config["T"], config["steps"])
+        if config["sampler"] == "strided"
+        else list(range(config["T"] - 1, -1, -1))
+    )
+    print(f"{args.method} on {args.system} val{held_out[0]}:{held_out[-1] + 1}: RMSE {rmse.mean():.4f}")
+    print("per trial: skipped steps", [d["guidance_skipped_nonfinite"] for d in rec.diagnostics])
+    print("per trial: least skipped t", [d["guidance_last_skip_t"] for d in rec.diagnostics])
+    steps = sorted(nonfinite)
+    print(f"sampler steps with a non-finite loss: {sum(nonfinite[s] > 0 for s in steps)} of {len(steps)}")
+    for s in steps[:: args.every]:
+        print(f"  step {s:4d}  t = {times[s]:4d}  trials with a non-finite loss: {nonfinite[s]}")
+
+
+if __name__ == "__main__":
+    main()
