@@ -53,6 +53,13 @@ twice the sampling time; so the error is not at the windows' edges. Trial by tri
 network is 0.3-1.3 above linear interpolation on all eight (1.4-1.9 where linear
 interpolation has 1.1-1.3, 9.8-12.5 where it has 8.4-11.6): it is uniformly behind, not
 failing on a few trials.
+``protocol_share`` 1.0 on the other systems, val[20:28], 3 samples (profile; linear
+interpolation): Rossler 2.15 (2.33; 1.87), Hyper5D 28.35 (28.23; 25.29), Rabinovich-Fabrikant
+0.430 (0.527, lower on all 8 trials; 0.316), Lorenz-96 4.74 (not rerun; 3.04). It lowers
+the error by 8-18% on Lorenz-63, Rossler and Rabinovich-Fabrikant, not on Hyper5D, and
+never reaches linear interpolation: at this budget (about 10
+minutes of one core, 40 epochs of one window per trajectory) the network is what holds
+CSDI back, not its masks, windows or sample count alone.
 
 At observed entries the reconstruction (and every sample) is the observation itself, as
 imputation keeps what is observed; elsewhere the point estimate is the per-entry median of
