@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from methods.common.torch_utils import torch_generator
+from methods.common.torch_utils import optimiser_step, torch_generator
 from methods.pidm_dp.config import sampler_settings
 from methods.pidm_dp.diffusion import Schedule
 from methods.pidm_dp.guidance import GuidanceLoss
@@ -54,12 +54,9 @@ def bench(
     optimiser = torch.optim.AdamW(net.parameters(), lr=config["lr"], weight_decay=config["weight_decay"])
     x0 = torch.rand(config["batch_size"], channels, L) * 2 - 1
 
-    def train_step() -> None:  # as the training loop does it, clipping included
+    def train_step() -> None:  # the training loop's own step, clipping included
         loss = eps_loss(net, schedule, x0, torch.randint(0, config["T"], (len(x0),)), torch.randn_like(x0))
-        optimiser.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(net.parameters(), config["grad_clip"])
-        optimiser.step()
+        optimiser_step(net, optimiser, loss, config["grad_clip"])
 
     for _ in range(WARMUP_STEPS):  # the first steps allocate, and would overstate the cost
         train_step()

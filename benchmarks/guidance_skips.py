@@ -12,16 +12,15 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
 import torch
 
-from methods.pidm_dp.diffusion import strided_steps
+from methods.pidm_dp.config import sampler_settings
+from methods.pidm_dp.sampler import reverse_times
 from pidm_bench.batching import make_batch
 from pidm_bench.cli import parse_overrides
 from pidm_bench.data.api import load_validation_trials
-from pidm_bench.registry import get_method
-from pidm_bench.runner import fit_or_load
 from pidm_bench.systems import get_system
+from pidm_bench.tuning import fitted_cpu_method, held_out_trials, rmse_per_trial
 
 
 def main() -> None:
@@ -34,13 +33,10 @@ def main() -> None:
     args = parser.parse_args()
 
     system = get_system(args.system)
-    cls = get_method(args.method)
-    config = cls.configure("cpu", system, parse_overrides(args.set))
-    config["progress"] = False
-    method = cls(system, config)
-    fit_or_load(method, args.system, progress=False)
+    method, _ = fitted_cpu_method(args.method, system, parse_overrides(args.set))
+    config = method.config
     val = load_validation_trials(args.system)
-    held_out = list(range(int(config["n_val"]), int(config["n_val"]) + args.trials))
+    held_out = held_out_trials(config, args.trials)
 
     nonfinite: dict[int, int] = {}
 
@@ -49,13 +45,9 @@ def main() -> None:
         return total
 
     rec = method.reconstruct(make_batch(val, held_out), hook=count)
-    rmse = np.sqrt(np.mean((rec.states - val.states[held_out]) ** 2, axis=(1, 2)))
-    times = (
-        strided_steps(config["T"], config["steps"])
-        if config["sampler"] == "strided"
-        else list(range(config["T"] - 1, -1, -1))
-    )
-    print(f"{args.method} on {args.system} val{held_out[0]}:{held_out[-1] + 1}: RMSE {rmse.mean():.4f}")
+    rmse = rmse_per_trial(rec.states, val.states[held_out]).mean()
+    times = reverse_times(config["T"], sampler_settings(config, system))
+    print(f"{args.method} on {args.system} val{held_out[0]}:{held_out[-1] + 1}: RMSE {rmse:.4f}")
     print("per trial: skipped steps", [d["guidance_skipped_nonfinite"] for d in rec.diagnostics])
     print("per trial: least skipped t", [d["guidance_last_skip_t"] for d in rec.diagnostics])
     steps = sorted(nonfinite)

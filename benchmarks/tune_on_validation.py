@@ -18,14 +18,11 @@ import argparse
 import json
 import time
 
-import numpy as np
-
 from pidm_bench.batching import make_batch
 from pidm_bench.cli import parse_overrides
 from pidm_bench.data.api import load_validation_trials
-from pidm_bench.registry import get_method
-from pidm_bench.runner import fit_or_load
 from pidm_bench.systems import get_system
+from pidm_bench.tuning import fitted_cpu_method, held_out_trials, rmse_per_trial
 
 
 def main() -> None:
@@ -40,18 +37,13 @@ def main() -> None:
     overrides = parse_overrides(args.set)
     val = load_validation_trials(args.system)
     for name in args.methods.split(","):
-        cls = get_method(name)
-        config = cls.configure("cpu", system, overrides)
-        if "progress" in config:  # a key only where the method has one: it is part of some fit identities
-            config["progress"] = False
-        held_out = list(range(int(config.get("n_val", 0)), int(config.get("n_val", 0)) + args.trials))
-        method = cls(system, config)
-        fit = fit_or_load(method, args.system, progress=False)
+        method, fit = fitted_cpu_method(name, system, overrides)
+        held_out = held_out_trials(method.config, args.trials)
         batch = make_batch(val, held_out)
         start = time.perf_counter()
         rec = method.reconstruct(batch)
         seconds = time.perf_counter() - start
-        rmse = np.sqrt(np.mean((rec.states - val.states[held_out]) ** 2, axis=(1, 2)))
+        rmse = rmse_per_trial(rec.states, val.states[held_out])
         print(
             json.dumps(
                 {

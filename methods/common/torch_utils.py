@@ -50,6 +50,17 @@ class TrainConfig:
     max_seconds: float | None = None  # a wall-clock budget (the cpu profile's)
 
 
+def optimiser_step(
+    model: nn.Module, optimiser: torch.optim.Optimizer, loss: torch.Tensor, grad_clip: float
+) -> float:
+    """One training step: backpropagate ``loss``, clip the gradient norm, step; returns the loss."""
+    optimiser.zero_grad(set_to_none=True)
+    loss.backward()
+    nn.utils.clip_grad_norm_(model.parameters(), grad_clip)
+    optimiser.step()
+    return float(loss.detach())
+
+
 def train(
     model: nn.Module,
     loss_fn: Callable[[Any], torch.Tensor],
@@ -74,12 +85,7 @@ def train(
         model.train()
         losses = []
         for batch in train_batches(epoch):
-            loss = loss_fn(batch)
-            optimiser.zero_grad(set_to_none=True)
-            loss.backward()
-            nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
-            optimiser.step()
-            losses.append(float(loss.detach()))
+            losses.append(optimiser_step(model, optimiser, loss_fn(batch), config.grad_clip))
         schedule.step()
         model.eval()
         with torch.no_grad():

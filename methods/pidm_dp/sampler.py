@@ -50,6 +50,12 @@ def _noise(shape: Sequence[int], generators: Sequence[torch.Generator], like: to
     )
 
 
+def reverse_times(T: int, settings: SamplerSettings) -> list[int]:
+    """The diffusion steps t the reverse process visits, noisiest first: all T for 'ddpm',
+    ``settings.steps`` evenly spaced ones for 'strided'."""
+    return list(range(T - 1, -1, -1)) if settings.kind == "ddpm" else strided_steps(T, settings.steps)
+
+
 class GuidedSampler:
     """Runs the reverse process of ``model`` under ``settings`` for one batch."""
 
@@ -59,11 +65,7 @@ class GuidedSampler:
         if settings.kind not in ("ddpm", "strided"):
             raise ValueError(f"sampler must be 'ddpm' or 'strided', not {settings.kind!r}")
         self.model, self.schedule, self.s = model, schedule, settings
-        self.times = (
-            list(range(schedule.T - 1, -1, -1))
-            if settings.kind == "ddpm"
-            else strided_steps(schedule.T, settings.steps)
-        )
+        self.times = reverse_times(schedule.T, settings)
         self.scale = settings.scale if settings.scale is not None else schedule.T / len(self.times)
 
     def _eps(self, x: torch.Tensor, t: int) -> torch.Tensor:

@@ -1,0 +1,39 @@
+"""What tuning on validation shares (``benchmarks/tune_on_validation.py``,
+``benchmarks/guidance_skips.py``): a method at the ``cpu`` profile with overrides, fitted
+or restored from the model cache under the key an official run uses, and the validation
+trajectories its early stopping did not see. Never the frozen test files."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from pidm_bench import metrics
+from pidm_bench.interface import Method
+from pidm_bench.registry import get_method
+from pidm_bench.runner import fit_or_load
+from pidm_bench.systems import System
+
+
+def fitted_cpu_method(name: str, system: System, overrides: dict[str, Any]) -> tuple[Method, dict[str, Any]]:
+    """The method ``name`` at the ``cpu`` profile with ``overrides``, fitted (or loaded), and
+    its fit record. Progress bars are off where the method has the key."""
+    cls = get_method(name)
+    config = cls.configure("cpu", system, overrides)
+    if "progress" in config:  # a key only where the method has one: it is part of some fit identities
+        config["progress"] = False
+    method = cls(system, config)
+    return method, fit_or_load(method, system.name, progress=False)
+
+
+def held_out_trials(config: dict[str, Any], trials: int) -> list[int]:
+    """val[n_val : n_val + trials]: validation trajectories that early stopping (the first
+    ``n_val``) did not see; from 0 for methods without early stopping."""
+    first = int(config.get("n_val", 0))
+    return list(range(first, first + trials))
+
+
+def rmse_per_trial(states: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """RMSE (paper eq. rmse) of each trial's reconstruction (B, L, D) against the truth."""
+    return np.array([metrics.rmse(x, x_true) for x, x_true in zip(states, truth, strict=True)])
