@@ -16,7 +16,8 @@ Our choices, for this data:
   (0.05 normalised, in standardised units), the targets are clean: the model learns to
   denoise and impute as a test trial requires. ``protocol_share`` > 0 instead draws that
   share of the training masks from the benchmark's pattern (whole time steps at 10%), the
-  analogue of the reference's "mix" strategy with historical masks (off by default).
+  analogue of the reference's "mix" strategy with historical masks (0 in the reference's
+  configuration and the ``paper`` profile, 1.0 in ``cpu``).
 * Sequences of L = 1000 steps are imputed in overlapping windows of ``window`` steps
   (stride ``stride``), each time index taken from the window whose centre is nearest, as
   the reference imputes long series (PM2.5) in fixed-length windows; training uses random
@@ -24,7 +25,8 @@ Our choices, for this data:
 * Optimisation uses the shared AdamW loop with cosine decay (the reference: Adam with
   x0.1 steps at 75% and 90% of training) and keeps the epoch of lowest validation loss.
 * ``cpu`` reductions (2 CPU cores): 32 channels, time embedding 32, windows of 100 steps
-  without overlap, 3 samples (1 for Lorenz-96), 40 epochs (fewer for the 5- and
+  without overlap, 9 samples (Hyper5D 5, Lorenz-96 4: what keeps a system's 60 test trials
+  near 40 minutes of one core), 40 epochs (fewer for the 5- and
   20-dimensional systems, whose epochs cost more) and no dropout in the transformers; layers,
   heads, schedule, steps and feature embedding are the reference's. Dropout (torch's 0.1 in
   the reference) costs half of a CPU training step (the random masks over the attention
@@ -46,7 +48,8 @@ On the same Lorenz-63 trials, two changes each helped and together tie linear
 interpolation: 9 samples instead of 3 (6.31), every training mask in the benchmark's
 pattern (``protocol_share`` 1.0: 6.22, validation loss 0.173) and both (5.58 against
 5.60). Nine samples triple the reconstruction time (about 38 s per trial on one core, 40
-minutes per system for the 60 test trials), which is why the profile has not taken them yet.
+minutes per system for the 60 test trials); the ``cpu`` profile takes both, with fewer
+samples where a sample costs more (Hyper5D, Lorenz-96).
 Overlapping windows (``stride`` 50, each index from the window it is most central in) do
 not help: 7.25 with the profile's network, 6.26 with the ``protocol_share`` 1.0 one, at
 twice the sampling time; so the error is not at the windows' edges. Trial by trial that
@@ -133,10 +136,15 @@ class CSDI(Method):
             "time_emb": 32,
             "window": 100,
             "stride": 100,
-            "n_samples": 3,
             "n_train": 900,
             "n_val": 20,
             "windows_per_traj": 1,
+            # every training mask in the benchmark's pattern: lower validation RMSE on four
+            # systems, a tie on Hyper5D (module docstring)
+            "protocol_share": 1.0,
+            # as many samples as keep a system's 60 test trials near 40 minutes of one core
+            # (about 4.2 s per sample and trial with 3 features, Hyper5D 7.2, Lorenz-96 8.9)
+            "n_samples": 9,
             # an epoch budget (about 10 minutes of one CPU core), not a wall clock, so the
             # cached network does not depend on the machine's load; an epoch costs about
             # in proportion to the state dimension (the feature transformer's tokens)
@@ -144,9 +152,11 @@ class CSDI(Method):
             "patience": 40,
             "max_seconds": None,
             # Lorenz-96's 20 features make each pass about 5x a 3-feature one: 8 epochs keep
-            # its training near the others', and one sample keeps its 60 test trials near
-            # 15 minutes (the point estimate is then that sample)
-            "per_system": {"hyper5d": {"epochs": 28}, "lorenz96": {"epochs": 8, "n_samples": 1}},
+            # its training near the others'
+            "per_system": {
+                "hyper5d": {"epochs": 28, "n_samples": 5},
+                "lorenz96": {"epochs": 8, "n_samples": 4},
+            },
         },
         "paper": {
             **_REFERENCE,
