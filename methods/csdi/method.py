@@ -25,7 +25,7 @@ Our choices, for this data:
 * Optimisation uses the shared AdamW loop with cosine decay (the reference: Adam with
   x0.1 steps at 75% and 90% of training) and keeps the epoch of lowest validation loss.
 * ``cpu`` reductions (2 CPU cores): 32 channels, time embedding 32, windows of 100 steps
-  without overlap, 9 samples (Hyper5D 5, Lorenz-96 4: what keeps a system's 60 test trials
+  without overlap, 9 samples (Hyper5D 5, Lorenz-96 2: what keeps a system's 60 test trials
   near 40 minutes of one core), 40 epochs (fewer for the 5- and
   20-dimensional systems, whose epochs cost more) and no dropout in the transformers; layers,
   heads, schedule, steps and feature embedding are the reference's. Dropout (torch's 0.1 in
@@ -143,7 +143,7 @@ class CSDI(Method):
             # systems, a tie on Hyper5D (module docstring)
             "protocol_share": 1.0,
             # as many samples as keep a system's 60 test trials near 40 minutes of one core
-            # (about 4.2 s per sample and trial with 3 features, Hyper5D 7.2, Lorenz-96 8.9)
+            # (about 4.2 s per sample and trial with 3 features, Hyper5D 7.2, Lorenz-96 27)
             "n_samples": 9,
             # an epoch budget (about 10 minutes of one CPU core), not a wall clock, so the
             # cached network does not depend on the machine's load; an epoch costs about
@@ -155,7 +155,7 @@ class CSDI(Method):
             # its training near the others'
             "per_system": {
                 "hyper5d": {"epochs": 28, "n_samples": 5},
-                "lorenz96": {"epochs": 8, "n_samples": 4},
+                "lorenz96": {"epochs": 8, "n_samples": 2},
             },
         },
         "paper": {
