@@ -122,17 +122,15 @@ def write_tables(results_dir: Path, profile: str, out_dir: Path) -> list[Path]:
     if stats.empty:
         stats = pd.DataFrame(columns=["method", "system", "split"])
     out_dir = out_dir / "tables"
-    common = [
-        f"profile {profile}; RMSE mean ± std (ddof 1), physical units, paper scoring; "
-        f"{MISSING} = no results yet."
-    ]
+    common = [f"profile {profile}; {MISSING} = no results yet."]
+    rmse_common = [*common, "RMSE mean ± std (ddof 1), physical units, paper scoring."]
     paths = []
     paths += write_table(
         out_dir,
         "grand_summary",
         "Reconstruction RMSE (paper Table grand summary)",
         *rmse_table(stats, GRAND, "pidm-dp"),
-        common
+        rmse_common
         + [
             "Last column: paired two-sided Wilcoxon signed-rank test, pidm-dp vs enkf.",
             "The paper's 'Pure AI' ran unguided (our ddpm-prior); pure-ai here keeps "
@@ -145,7 +143,7 @@ def write_tables(results_dir: Path, profile: str, out_dir: Path) -> list[Path]:
         "soa",
         "Extended state-of-the-art comparison (paper Table SOA)",
         *rmse_table(soa_stats, SOA),
-        common,
+        rmse_common,
     )
     for split in ("id", "ood"):
         paths += write_table(
@@ -175,7 +173,7 @@ def write_tables(results_dir: Path, profile: str, out_dir: Path) -> list[Path]:
         "ablation",
         "Physics weight ablation (ID, N = 5)",
         *ablation_rows(results_dir / "ablation", profile, "pidm-dp", [0.0, 0.5, 1.0, 2.0, 5.0]),
-        common,
+        rmse_common,
     )
     paths += write_table(
         out_dir,
