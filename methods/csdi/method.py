@@ -60,9 +60,12 @@ failing on a few trials.
 interpolation): Rossler 2.15 (2.33; 1.87), Hyper5D 28.35 (28.23; 25.29), Rabinovich-Fabrikant
 0.430 (0.527, lower on all 8 trials; 0.316), Lorenz-96 4.74 (not rerun; 3.04). It lowers
 the error by 8-18% on Lorenz-63, Rossler and Rabinovich-Fabrikant, not on Hyper5D, and
-never reaches linear interpolation: at this budget (about 10
-minutes of one core, 40 epochs of one window per trajectory) the network is what holds
-CSDI back, not its masks, windows or sample count alone.
+never reaches linear interpolation with 3 samples: at this budget (about 10 minutes of one
+core, 40 epochs of one window per trajectory) the network is what holds CSDI back most.
+The profile takes both changes, ``protocol_share`` 1.0 on every system (Hyper5D ties, so one
+setting for all) and the sample counts above: the squared error of the median of n
+posterior samples is about (1 + pi / (2 n)) times the posterior variance, so 9 samples
+instead of 3 should lower the RMSE by about 12% (13% measured on Lorenz-63).
 
 At observed entries the reconstruction (and every sample) is the observation itself, as
 imputation keeps what is observed; elsewhere the point estimate is the per-entry median of

@@ -42,8 +42,9 @@ COLUMN_NOTES = {
         "the paper's CSDI was a reduced time-only transformer whose parameter channels were "
         "never trained; its RMSE exceeds the attractor size. Ours at the cpu budget (the "
         "reference's 4 layers at half its width, 40 epochs of 100-step windows against the "
-        "reference's 200) still trails linear interpolation: it uses the observations next to "
-        "a gap on Rossler but not on Lorenz-63 (benchmarks/error_by_gap.py)",
+        "reference's 200, training masks in the benchmark's pattern, the median of 9 samples "
+        "against 100; Hyper5D 5, Lorenz-96 2) is near linear interpolation on Rossler and "
+        "Rabinovich-Fabrikant and behind it elsewhere: the network is under-trained",
     ),
     "gru-ode": (
         "gru-ode",
