@@ -19,9 +19,8 @@ from tabulate import tabulate
 
 from pidm_bench.batching import make_batch
 from pidm_bench.data.api import load_validation_trials
-from pidm_bench.registry import get_method
-from pidm_bench.runner import fit_or_load
 from pidm_bench.systems import get_system
+from pidm_bench.tuning import fitted_cpu_method
 
 BANDS = [(0, 0), (1, 1), (2, 3), (4, 7), (8, 15), (16, 10_000)]
 
@@ -47,9 +46,7 @@ def main() -> None:
     distance = distance_to_observation(batch.mask)
     errors = {}
     for name in args.methods.split(","):
-        cls = get_method(name)
-        method = cls(system, cls.default_config("cpu", system))
-        fit_or_load(method, args.system, progress=False)
+        method, _ = fitted_cpu_method(name, system, {})
         errors[name] = method.reconstruct(batch).states - truth
     rows = []
     for lo, hi in BANDS:

@@ -65,7 +65,12 @@ core, 40 epochs of one window per trajectory) the network is what holds CSDI bac
 The profile takes both changes, ``protocol_share`` 1.0 on every system (Hyper5D ties, so one
 setting for all) and the sample counts above: the squared error of the median of n
 posterior samples is about (1 + pi / (2 n)) times the posterior variance, so 9 samples
-instead of 3 should lower the RMSE by about 12% (13% measured on Lorenz-63).
+instead of 3 should lower the RMSE by about 12% (13% measured on Lorenz-63). With this
+profile's network the Lorenz-63 error still barely depends on the distance to the nearest
+observation (``benchmarks/error_by_gap.py --system lorenz63 --trials 4``, val[50:54]): 7.05
+one step from an observation, where linear interpolation has 3.17 and PIDM-DP 1.09, and 7.70
+at 4-7 steps, where linear interpolation has 9.28. It wins far from the observations and
+loses next to them: its samples are not yet pinned to the observations they neighbour.
 
 At observed entries the reconstruction (and every sample) is the observation itself, as
 imputation keeps what is observed; elsewhere the point estimate is the per-entry median of
