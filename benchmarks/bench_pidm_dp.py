@@ -102,7 +102,9 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=30)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--ddpm-steps", type=int, default=20, help="DDPM steps actually timed")
-    parser.add_argument("--train-steps", type=int, default=50, help="training steps timed (after 5 untimed)")
+    parser.add_argument(
+        "--train-steps", type=int, default=50, help=f"training steps timed (after {WARMUP_STEPS} untimed)"
+    )
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a profile override")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)

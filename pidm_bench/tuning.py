@@ -1,7 +1,8 @@
 """What tuning on validation shares (``benchmarks/tune_on_validation.py``,
-``benchmarks/guidance_skips.py``): a method at the ``cpu`` profile with overrides, fitted
-or restored from the model cache under the key an official run uses, and the validation
-trajectories its early stopping did not see. Never the frozen test files."""
+``benchmarks/guidance_skips.py``, ``benchmarks/error_by_gap.py``): a method at the
+``cpu`` profile with overrides, fitted or restored from the model cache under the key an
+official run uses, and the validation trajectories its early stopping did not see. Never
+the frozen test files."""
 
 from __future__ import annotations
 

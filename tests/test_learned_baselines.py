@@ -20,6 +20,7 @@ from pidm_bench.data.normalisation import Normalisation
 from pidm_bench.data.splits import get_split
 from pidm_bench.interface import ObservationBatch, TrainingData
 from pidm_bench.systems import get_system
+from pidm_bench.tuning import rmse_per_trial
 
 SYSTEM = get_system("lorenz63")
 METHODS = [CSDI, GRUODE, ESN]
@@ -72,10 +73,6 @@ def make_problem(system_name: str, n_train: int = 16, n_val: int = 4, n_test: in
 def problem():
     """16 training, 4 validation and 6 test-like Lorenz63 trajectories."""
     return make_problem("lorenz63")
-
-
-def _rmse(x: np.ndarray, truth: np.ndarray) -> float:
-    return float(np.mean(np.sqrt(np.mean((x - truth) ** 2, axis=(1, 2)))))
 
 
 @pytest.fixture(scope="module")
@@ -163,7 +160,8 @@ def test_esn_beats_linear_interpolation_where_its_forecast_spans_the_gaps():
     esn = ESN(system, {**ESN.default_config("smoke", system), "n_train": 16, "n_val": 4})
     esn.fit(data)
     linear = LinearInterp(system, {}).reconstruct(batch).states
-    assert _rmse(esn.reconstruct(batch).states, truth) < 0.85 * _rmse(linear, truth)
+    esn_rmse = rmse_per_trial(esn.reconstruct(batch).states, truth).mean()
+    assert esn_rmse < 0.85 * rmse_per_trial(linear, truth).mean()
 
 
 def test_csdi_sampling_settings_reuse_the_trained_network():

@@ -48,8 +48,7 @@ On the same Lorenz-63 trials, two changes each helped and together tie linear
 interpolation: 9 samples instead of 3 (6.31), every training mask in the benchmark's
 pattern (``protocol_share`` 1.0: 6.22, validation loss 0.173) and both (5.58 against
 5.60). Nine samples triple the reconstruction time (about 38 s per trial on one core, 40
-minutes per system for the 60 test trials); the ``cpu`` profile takes both, with fewer
-samples where a sample costs more (Hyper5D, Lorenz-96).
+minutes per system for the 60 test trials).
 Overlapping windows (``stride`` 50, each index from the window it is most central in) do
 not help: 7.25 with the profile's network, 6.26 with the ``protocol_share`` 1.0 one, at
 twice the sampling time; so the error is not at the windows' edges. Trial by trial that
@@ -62,14 +61,15 @@ interpolation): Rossler 2.15 (2.33; 1.87), Hyper5D 28.35 (28.23; 25.29), Rabinov
 the error by 8-18% on Lorenz-63, Rossler and Rabinovich-Fabrikant, not on Hyper5D, and
 never reaches linear interpolation with 3 samples: at this budget (about 10 minutes of one
 core, 40 epochs of one window per trajectory) the network is what holds CSDI back most.
-The profile takes both changes, ``protocol_share`` 1.0 on every system (Hyper5D ties, so one
-setting for all) and the sample counts above: the squared error of the median of n
-posterior samples is about (1 + pi / (2 n)) times the posterior variance, so 9 samples
-instead of 3 should lower the RMSE by about 12% (13% measured on Lorenz-63). With this
-profile's network the Lorenz-63 error still barely depends on the distance to the nearest
-observation (``benchmarks/error_by_gap.py --system lorenz63 --trials 4``, val[50:54]): 7.05
-one step from an observation, where linear interpolation has 3.17 and PIDM-DP 1.09, and 7.70
-at 4-7 steps, where linear interpolation has 9.28. It wins far from the observations and
+The ``cpu`` profile takes both changes, ``protocol_share`` 1.0 on every system (Hyper5D ties,
+so one setting for all) and 9 samples, fewer where a sample costs more (Hyper5D, Lorenz-96):
+the squared error of the median of n posterior samples is about (1 + pi / (2 n)) times the
+posterior variance, so 9 samples instead of 3 should lower the RMSE by about 12% (13%
+measured on Lorenz-63). With this profile's network the Lorenz-63 error still barely
+depends on the distance to the nearest observation (``benchmarks/error_by_gap.py --system
+lorenz63 --trials 4``, val[50:54]): 7.05 one step from an observation, where linear
+interpolation has 3.17 and PIDM-DP 1.09, and 7.70 at 4-7 steps, where linear interpolation
+has 9.28. It wins far from the observations and
 loses next to them: its samples are not yet pinned to the observations they neighbour.
 
 At observed entries the reconstruction (and every sample) is the observation itself, as
