@@ -5,17 +5,20 @@
   components, so it estimates them (scored by MAPE);
 * ``enks``: an ensemble Rauch-Tung-Striebel smoother on top of the oracle filter, so every
   step of the reconstruction uses the future observations too (not in the paper: the
-  strong classical baseline for full-trajectory reconstruction).
+  strong classical baseline for full-trajectory reconstruction);
+* ``enks-aug``: the same smoother on the augmented filter, so the smoothed states and
+  parameters use every observation without the true parameters (not in the paper).
 
-All three follow paper section 6.2 (50 members, inflation 1.02 on the analysis anomalies,
+All four follow paper section 6.2 (50 members, inflation 1.02 on the analysis anomalies,
 RK4 at the sample spacing, optionally in sub-steps) with one deliberate difference: the
 initial ensemble is drawn from the training split's climatology (states pooled from
 training trajectories, see ``methods.ensemble.climatology``), never from the test truth;
 the paper's code seeded it around the true x(0). The prior of the augmented parameters is
 the paper code's: training-range midpoint + N(0, (0.3 width)^2). The reconstruction is the
-ensemble mean at every step (the analysis mean at observed steps). Blown-up members are
-replaced and counted; a trial whose ensemble is lost comes back NaN from that step on, with
-``diverged`` in its diagnostics.
+ensemble mean at every step (the analysis mean at observed steps; the smoothers: the
+smoothed mean). Blown-up members are replaced and counted; a trial whose ensemble is lost
+comes back NaN from that step on (from the smoothers, NaN at every step, since the backward
+pass starts from the last one), with ``diverged`` in its diagnostics.
 """
 
 from __future__ import annotations
@@ -61,7 +64,8 @@ _SHARED: dict[str, Any] = {
     # split, where it slightly lowers the error and stops rare backward blow-ups.
     "smoother_damping": 0.99,
     # Trials assimilated together (the runner's batches): the work is vectorised over them.
-    # The smoother keeps (B, L-1, D, D) gains: 96 MB for 30 Lorenz-96 trials.
+    # The smoothers keep (B, L-1, n, n) gains: 96 MB for 30 Lorenz-96 trials (n = 20), 106 MB
+    # augmented (n = 21).
     "batch_size": 30,
 }
 
@@ -85,7 +89,7 @@ def _profiles() -> dict[str, dict[str, Any]]:
 
 
 class _EnsembleMethod(Method):
-    """What the three filters share: the climatology (fitted, saved, loaded), the model
+    """What the four methods share: the climatology (fitted, saved, loaded), the model
     forecast, the per-trial random streams, the filter settings and the diagnostics."""
 
     version = "1"
@@ -96,7 +100,7 @@ class _EnsembleMethod(Method):
         self.climatology: Climatology | None = None
 
     def fit_identity(self) -> dict[str, Any]:
-        # Only the climatology is fitted, and all three methods share it.
+        # Only the climatology is fitted, and all four methods share it.
         keys = ("climatology_trajectories", "climatology_stride")
         return {
             "method": "ensemble-climatology",
@@ -214,7 +218,9 @@ class AugmentedEnKF(_EnsembleMethod):
         shape = (self.config["members"], len(ranges))
         return np.stack([ranges.mean(axis=1) + std * r.standard_normal(shape) for r in rngs])
 
-    def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
+    def _run(self, batch: ObservationBatch, keep_gains: bool) -> FilterResult:
+        """The filter on the augmented ensemble (B, N, D + P), states first: the forecast
+        propagates each member's state with its own parameters and keeps the parameters."""
         rngs = self._rngs(batch)
         initial = np.concatenate([self._initial_states(rngs), self._initial_params(rngs)], axis=-1)
         dim = self.system.state_dim
@@ -223,9 +229,55 @@ class AugmentedEnKF(_EnsembleMethod):
             params = ensemble[..., dim:]
             return np.concatenate([self._propagate(ensemble[..., :dim], params, batch.dt), params], axis=-1)
 
-        result = self._filter(batch, initial, forecast, rngs)
+        return self._filter(batch, initial, forecast, rngs, keep_gains)
+
+    def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
+        result = self._run(batch, keep_gains=False)
+        dim = self.system.state_dim
         return Reconstruction(
             states=result.mean_a[..., :dim],
             params=result.final[..., dim:].mean(axis=1),
+            diagnostics=self._diagnostics(result),
+        )
+
+
+class AugmentedEnKS(AugmentedEnKF):
+    """Ensemble RTS smoother on the augmented EnKF (not in the paper): states and parameters
+    smoothed together with the same damped gains as ``enks``, so both use every
+    observation, and no true parameters are needed; parameter estimate = the time mean of
+    the smoothed parameter channels.
+
+    Why that estimate: a parameter's forecast is its analysis, so its row of every backward
+    gain J_k is exactly e_p. Undamped, the smoothed parameter is therefore the filter's
+    final mean at every step (enkf-aug's estimate, nothing gained; member resets aside,
+    which shift the parameter mean), and damping only the state rows breaks the smoother
+    (the state corrections stop matching the undamped parameter correction: on 10 Rossler
+    validation trials RMSE 0.77, against the filter's 0.51 and the smoother's 0.21). Damped
+    like the states (x^s_k = x^a_k + d J_k (x^s_{k+1} - x^f_{k+1}) in every row), the
+    smoothed parameter at step k is a backward exponential average, over about
+    1 / (1 - d) = 100 steps, of the filter's wandering parameter means, and its time mean
+    weights every filter mean after the first ~100 steps alike. On validation trials
+    val[10:100] that time mean has the final mean's MAPE on Lorenz-63, Rossler and
+    Lorenz-96 (paired differences within two standard errors), a lower one on Hyper5D (3.9
+    against 4.7% on its first parameter) and on Rabinovich-Fabrikant (7.8 and 7.5 against
+    11.6 and 11.7%); the smoothed value at step 0 is far worse (it averages the
+    prior-dominated first steps). The shared damping 0.99 suits this smoother too: on
+    val[10:50] its state RMSE is below the undamped one's on four systems and level on
+    Hyper5D."""
+
+    name = "enks-aug"
+
+    def _smooth(self, batch: ObservationBatch) -> tuple[FilterResult, np.ndarray]:
+        """The augmented filter and its smoothed means (B, L, D + P)."""
+        result = self._run(batch, keep_gains=True)
+        damping = self.config["smoother_damping"]
+        return result, rts_smooth(result.mean_a, result.mean_f, result.gains, damping)
+
+    def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
+        result, smoothed = self._smooth(batch)
+        dim = self.system.state_dim
+        return Reconstruction(
+            states=smoothed[..., :dim],
+            params=smoothed[..., dim:].mean(axis=1),
             diagnostics=self._diagnostics(result),
         )

@@ -1,30 +1,41 @@
 """The ensemble baselines: published twin-experiment scores (DAPPER / Sakov et al. 2012),
 seed-independent equivalences (no observations = pure forecast, smoother = filter at the
 last step, Kalman filter and RTS smoother on a linear model), divergence handling, and the
-Method wrappers (determinism, batch independence, parameter estimation, fit/save/load).
-Everything here runs outside the benchmark's datasets."""
+Method wrappers (determinism, batch independence, parameter estimation, fit/save/load),
+and the augmented smoother against the augmented filter on Lorenz-63 validation trials
+(never the test files); everything before that runs outside the benchmark's datasets."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
 
-from methods.enkf import AugmentedEnKF, EnKF, EnKS
+from methods.enkf import AugmentedEnKF, AugmentedEnKS, EnKF, EnKS
 from methods.ensemble import (
     Climatology,
     FilterSettings,
     perturbed_obs_analysis,
+    rts_gain,
     rts_smooth,
     run_filter,
 )
 from methods.ensemble.twin import lorenz63_smoother_check, run_twin, sakov2012_lorenz63
+from pidm_bench.batching import make_batch, make_training_data
+from pidm_bench.data.api import load_validation_trials
 from pidm_bench.data.normalisation import Normalisation
 from pidm_bench.integrators import rk4_integrate
 from pidm_bench.interface import ObservationBatch, TrainingData
+from pidm_bench.metrics import mape
+from pidm_bench.registry import get_method
 from pidm_bench.systems import SYSTEM_NAMES, get_system
+from pidm_bench.tuning import rmse_per_trial
+
+if TYPE_CHECKING:  # imported only for the annotation: pytest would collect a Test* class
+    from pidm_bench.data.store import TestSet
 
 LORENZ = get_system("lorenz63")
 
@@ -179,16 +190,19 @@ def test_linear_gaussian_model_matches_kalman_filter_and_rts_smoother():
 
 
 def test_blown_up_members_are_reset_and_lost_ensembles_are_flagged():
-    """Trial 0 loses one member at step 5 (reset, counted); trial 1 loses every member at
-    step 8 (NaN from there, flagged); trial 2 is untouched and equals its run alone."""
+    """Trial 0 loses one member at step 5 (reset, counted; its backward gain links only the
+    members that were propagated); trial 1 loses every member at step 8 (NaN from there,
+    flagged); trial 2 is untouched and equals its run alone."""
     base = _lorenz_forecast()
     step = {"k": 0}
+    at_reset = {}
 
     def forecast(e):
         step["k"] += 1
         out = base(e)
         if step["k"] == 5:
             out[0, 3] = np.inf
+            at_reset.update(previous=e[0].copy(), forecast=out[0].copy())
         if step["k"] == 8:
             out[1] = 1e9
         return out
@@ -206,6 +220,9 @@ def test_blown_up_members_are_reset_and_lost_ensembles_are_flagged():
     assert result.lost_at.tolist() == [-1, 8, -1]
     assert np.all(np.isfinite(result.mean_a[[0, 2]]))
     assert np.all(np.isfinite(result.mean_a[1, :8])) and np.all(np.isnan(result.mean_a[1, 8:]))
+    good = np.arange(10) != 3
+    expected = rts_gain(at_reset["previous"][None, good], at_reset["forecast"][None, good])[0]
+    np.testing.assert_allclose(result.gains[0, 4], expected, rtol=1e-10)
     alone = run_filter(initial[2:], base, y[2:], mask[2:], np.ones(3), [np.random.default_rng(2)], settings)
     np.testing.assert_allclose(result.mean_a[2], alone.mean_a[0], rtol=1e-12)
 
@@ -351,8 +368,88 @@ def test_fit_save_load_round_trip_and_shared_climatology(tmp_path):
     np.testing.assert_array_equal(restored.climatology.states, method.climatology.states)
     identities = {
         str(cls(LORENZ, cls.default_config("cpu", LORENZ)).fit_identity())
-        for cls in (EnKF, EnKS, AugmentedEnKF)
+        for cls in (EnKF, EnKS, AugmentedEnKF, AugmentedEnKS)
     }
     assert len(identities) == 1
     with pytest.raises(RuntimeError, match="fit"):
         EnKF(LORENZ).reconstruct(_lorenz_batch(1, 10))
+
+
+# --- the augmented smoother on validation trials ------------------------------------------
+
+
+@lru_cache(maxsize=1)
+def _lorenz_validation() -> tuple[TestSet, Climatology]:
+    """Lorenz-63 validation trials observed with the benchmark protocol (never the test
+    files) and the cpu profile's climatology of the training split."""
+    method = AugmentedEnKF(LORENZ, AugmentedEnKF.default_config("cpu", LORENZ))
+    method.fit(make_training_data("lorenz63", progress=False))
+    return load_validation_trials("lorenz63"), method.climatology
+
+
+def _validation_method(cls, **overrides):
+    method = cls(LORENZ, {**cls.default_config("cpu", LORENZ), **overrides})
+    method.climatology = _lorenz_validation()[1]
+    return method
+
+
+def test_augmented_smoother_is_a_registered_parameter_estimator_and_no_oracle():
+    assert get_method("enks-aug") is AugmentedEnKS
+    caps = AugmentedEnKS.capabilities
+    assert caps.estimates_parameters and caps.trainable and not caps.oracle
+
+
+def test_augmented_smoother_beats_the_augmented_filter_on_lorenz63_validation_trials():
+    """val[0:6] without true parameters: the smoother's state RMSE is below 0.9 times the
+    filter's on every trial (seen: 0.60 to 0.84 times), and its parameter MAPE, averaged
+    over trials and parameters, is no worse (seen: 1.9 against 3.1%; on val[10:100] the two
+    are level) and far below the midpoint estimator's (11.6%)."""
+    val, _ = _lorenz_validation()
+    trials = list(range(6))
+    batch = make_batch(val, trials)
+    assert batch.true_params is None
+    filtered = _validation_method(AugmentedEnKF).reconstruct(batch)
+    smoothed = _validation_method(AugmentedEnKS).reconstruct(batch)
+    rmse_f = rmse_per_trial(filtered.states, val.states[trials])
+    rmse_s = rmse_per_trial(smoothed.states, val.states[trials])
+    assert np.all(rmse_s < 0.9 * rmse_f), (rmse_s, rmse_f)
+    mape_f = mape(filtered.params, val.params[trials]).mean()
+    mape_s = mape(smoothed.params, val.params[trials]).mean()
+    prior = mape(LORENZ.midpoint_params(), val.params[trials]).mean()
+    assert mape_s <= mape_f < 0.5 * prior, (mape_s, mape_f, prior)
+
+
+def test_smoothed_parameters_are_the_final_filter_mean_undamped_and_a_smoothed_track_damped():
+    """A parameter's row of every backward gain is e_p: undamped, the smoothed parameter is
+    constant in time and equals enkf-aug's estimate (the final filter mean); with the
+    default damping it is a backward average of the filter's parameter track, so it moves
+    less over time than that track (seen: 0.71 times its std after the first 100 steps),
+    and the estimate is its time mean."""
+    val, _ = _lorenz_validation()
+    batch = make_batch(val, list(range(6)))
+    dim = LORENZ.state_dim
+    _, undamped = _validation_method(AugmentedEnKS, smoother_damping=1.0)._smooth(batch)
+    params = undamped[..., dim:]
+    assert np.max(np.ptp(params, axis=1) / np.abs(params.mean(axis=1))) < 1e-8
+    final = _validation_method(AugmentedEnKF).reconstruct(batch).params
+    np.testing.assert_allclose(params[:, 0], final, rtol=1e-8)
+    method = _validation_method(AugmentedEnKS)
+    result, smoothed = method._smooth(batch)
+    track_s, track_f = smoothed[:, 100:, dim:], result.mean_a[:, 100:, dim:]
+    assert track_s.std(axis=1).mean() < 0.8 * track_f.std(axis=1).mean()
+    np.testing.assert_array_equal(method.reconstruct(batch).params, smoothed[..., dim:].mean(axis=1))
+
+
+def test_augmented_smoother_is_deterministic_and_batch_independent():
+    val, _ = _lorenz_validation()
+    batch = make_batch(val, [3, 7, 8])
+    method = _validation_method(AugmentedEnKS)
+    out = method.reconstruct(batch)
+    again = method.reconstruct(batch)
+    np.testing.assert_array_equal(again.states, out.states)
+    np.testing.assert_array_equal(again.params, out.params)
+    alone = method.reconstruct(make_batch(val, [7]))
+    np.testing.assert_allclose(alone.states[0], out.states[1], rtol=1e-10)
+    np.testing.assert_allclose(alone.params[0], out.params[1], rtol=1e-10)
+    assert alone.diagnostics[0] == out.diagnostics[1]
+    assert [d["diverged"] for d in out.diagnostics] == [False] * 3

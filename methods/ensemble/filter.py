@@ -148,4 +148,7 @@ def _store_gains(
     if alive.size:
         out[alive] = rts_gain(previous[alive], ensemble[alive])
     for b, good in repaired.items():
-        out[b] = rts_gain(previous[b, None, good], ensemble[b, None, good])[0]
+        # previous[b][None, good], not previous[b, None, good]: numpy moves the dimension of
+        # the advanced indices b and good in front of the new axis, (G, 1, n) (G one-member
+        # ensembles, a zero gain), where (1, G, n) is meant.
+        out[b] = rts_gain(previous[b][None, good], ensemble[b][None, good])[0]
