@@ -9,6 +9,8 @@ from typing import Any
 from jinja2 import Environment, PackageLoader, select_autoescape
 from tabulate import tabulate
 
+from pidm_bench.render.latex import latex_table
+
 _ENV = Environment(
     loader=PackageLoader("pidm_bench.render", "templates"), autoescape=select_autoescape(["html"])
 )
@@ -47,12 +49,7 @@ def write_table(
     md = f"# {title}\n\n" + tabulate(rows, headers=headers, tablefmt="github") + "\n"
     if notes:
         md += "\n" + "\n".join(f"- {n}" for n in notes) + "\n"
-    latex_rows = [[cell.replace("±", r"$\pm$") for cell in row] for row in rows]
-    tex = (
-        f"% {title}\n"
-        + tabulate(latex_rows, headers=headers, tablefmt="latex_booktabs").replace(r"\$\pm\$", r"$\pm$")
-        + "\n"
-    )
+    tex = latex_table(stem, title, headers, rows, notes)
     html = _ENV.get_template("table.html.j2").render(
         title=title, headers=headers, rows=rows, notes=notes, images=images or []
     )
