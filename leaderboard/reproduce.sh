@@ -9,10 +9,10 @@ methods=("$@")
 [ ${#methods[@]} -gt 0 ] || methods=(linear-interp cubic-spline enkf enkf-aug enks esn gru-ode csdi pidm-dp pure-ai ddpm-prior)
 for m in "${methods[@]}"; do
   pidm-bench run --method "$m" --system all --split all --trials 30 --profile cpu \
-    --results leaderboard/results --quiet
+    --results leaderboard/results --sandbox --quiet
 done
 pidm-bench ablation --method pidm-dp --lambdas 0,0.5,1,2,5 --system all --split id --trials 5 \
-  --profile cpu --results leaderboard/results --out leaderboard --quiet
+  --profile cpu --results leaderboard/results --out leaderboard --sandbox --quiet
 pidm-bench leaderboard --results leaderboard/results --out leaderboard --reference pidm-dp
 pidm-bench tables --results leaderboard/results --out leaderboard
 pidm-bench compare-paper --results leaderboard/results --out leaderboard

@@ -30,3 +30,13 @@ def stack_last(components: list[Any]) -> Any:
         ]
         return torch.stack(torch.broadcast_tensors(*tensors), dim=-1)
     return np.stack(np.broadcast_arrays(*components), axis=-1)
+
+
+def json_default(value: Any) -> Any:
+    """``json.dumps(default=...)`` for numpy and torch values: arrays as lists, scalars as
+    numbers, anything else as its text."""
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    if hasattr(value, "item"):
+        return value.item()
+    return str(value)

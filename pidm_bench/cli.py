@@ -4,18 +4,102 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
+import tempfile
 from pathlib import Path
 
 from tabulate import tabulate
 
+from pidm_bench.conformance import DEFAULT_TIMEOUT_S
 from pidm_bench.data.protocols import DEFAULT_PROTOCOL
-from pidm_bench.data.splits import TEST_SPLITS
+from pidm_bench.data.splits import SPLITS, TEST_SPLITS
 from pidm_bench.errors import BenchError
 from pidm_bench.interface import DEFAULT_PROFILE, PROFILES
+from pidm_bench.isolation.host import ISOLATIONS
 from pidm_bench.render.formats import write_index
 from pidm_bench.results import DEFAULT_RESULTS
+from pidm_bench.runner import DEFAULT_RETRIES
 from pidm_bench.systems import SYSTEM_NAMES, get_system
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors on one line (the problem and where to look), exit 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"pidm-bench: error: {message}; see '{self.prog} --help'\n")
+
+
+def _bounded(kind: type, low: float, what: str, high: float | None = None):
+    """An argparse type: a ``kind`` number >= ``low`` (and <= ``high``)."""
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
+        if value < low or (high is not None and value > high) or value != value:
+            raise argparse.ArgumentTypeError(f"{text} is not {what}")
+        return value
+
+    return parse
+
+
+_TRIALS = _bounded(int, 1, f"a number of trials from 1 to {SPLITS['id'].size}", SPLITS["id"].size)
+_POSITIVE_INT = _bounded(int, 1, "a whole number >= 1")
+_COUNT = _bounded(int, 0, "a whole number >= 0")
+_SECONDS = _bounded(float, 1e-3, "a number of seconds > 0")
+
+
+def _device(text: str) -> str:
+    if not re.fullmatch(r"cpu|cuda(:\d+)?", text):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a device; use cpu, cuda or cuda:N")
+    return text
+
+
+def _lambdas(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a comma list of numbers; e.g. --lambdas 0,0.5,1,2,5"
+        ) from None
+    if any(not (v >= 0) for v in values):
+        raise argparse.ArgumentTypeError(f"{text!r}: every lambda must be a number >= 0")
+    return values
+
+
+def check_device(device: str) -> None:
+    """A CUDA device that this machine does not have is a one-line error (torch is imported
+    only when a GPU is asked for)."""
+    if device == "cpu":
+        return
+    import torch
+
+    if not torch.cuda.is_available():
+        raise BenchError(f"--device {device}: CUDA is not available on this machine; use --device cpu")
+    index = int(device.partition(":")[2] or 0)
+    if index >= torch.cuda.device_count():
+        raise BenchError(
+            f"--device {device}: this machine has {torch.cuda.device_count()} CUDA device(s); "
+            f"use cuda:0 .. cuda:{torch.cuda.device_count() - 1}"
+        )
+
+
+def writable_dir(path: Path, flag: str) -> Path:
+    """``path`` as a folder this process can write into (made if missing), or a one-line
+    error naming the flag and the fix."""
+    if path.exists() and not path.is_dir():
+        raise BenchError(f"{flag} {path} is a file, not a folder; give a folder path")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path, prefix=".write-check-"):
+            pass
+    except OSError as exc:
+        raise BenchError(
+            f"{flag} {path} is not writable ({exc.strerror or exc}); choose a folder you can write to"
+        ) from None
+    return path
 
 
 def _systems(value: str) -> list[str]:
@@ -88,10 +172,18 @@ def cmd_list(args: argparse.Namespace) -> int:
 
 
 def _spec(args: argparse.Namespace, **extra):
+    from pidm_bench.data.protocols import get_protocol
+    from pidm_bench.isolation import sandbox
     from pidm_bench.registry import get_entry
     from pidm_bench.runner import RunSpec
 
     get_entry(args.method)
+    get_protocol(args.protocol)
+    check_device(args.device)
+    writable_dir(Path(args.results), "--results")
+    isolation = "sandbox" if args.sandbox else args.isolation
+    if isolation == "sandbox":
+        sandbox.require()
     return RunSpec(
         method=args.method,
         systems=_systems(args.system),
@@ -104,6 +196,10 @@ def _spec(args: argparse.Namespace, **extra):
         overrides=parse_overrides(args.set),
         batch_size=args.batch_size,
         progress=not args.quiet,
+        timeout_s=args.timeout,
+        fit_timeout_s=args.fit_timeout,
+        retries=args.retries,
+        isolation=isolation,
         **extra,
     )
 
@@ -127,9 +223,22 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     spec = _spec(args)
     counts = run(spec, executor=_executor(args), workers=args.workers)
+    return _report(counts, Path(args.results) / args.profile / spec.name)
+
+
+def _report(counts: dict, where: Path) -> int:
+    """The counts table and where the records are; exit 1 when a trial failed in this run."""
     rows = [{"system": s, **c} for s, c in counts.items()]
     print(tabulate(rows, headers="keys", tablefmt="github"))
-    print(f"results in {Path(args.results) / args.profile / spec.name}")
+    print(f"results in {where}")
+    failed = sum(c.get("failed", 0) for c in counts.values())
+    if failed:
+        print(
+            f"pidm-bench: {failed} trial attempts failed (the records' 'error' says why); "
+            "a rerun retries the trials whose attempts are not used up (--retries)",
+            file=sys.stderr,
+        )
+        return 1
     return 0
 
 
@@ -137,21 +246,32 @@ def cmd_ablation(args: argparse.Namespace) -> int:
     from pidm_bench.render.ablation import ablation_label, render_ablation
     from pidm_bench.runner import run
 
-    lambdas = [float(v) for v in args.lambdas.split(",")]
+    lambdas = args.lambdas
     results = Path(args.results) / "ablation"
+    out = writable_dir(Path(args.out), "--out")
+    counts: dict = {}
     for lam in lambdas:
         spec = _spec(args, label=ablation_label(args.method, lam))
         spec.overrides = {**spec.overrides, "lambda_base": lam}
         spec.results_dir = results
-        run(spec, workers=args.workers)
-    print(render_ablation(results, args.profile, args.method, lambdas, Path(args.out)))
-    return 0
+        for system, c in run(spec, workers=args.workers).items():
+            counts[f"{system} lambda={lam:g}"] = c
+    print(render_ablation(results, args.profile, args.method, lambdas, out))
+    return _report(counts, results / args.profile)
+
+
+def _results_in(args: argparse.Namespace) -> Path:
+    path = Path(args.results)
+    if path.exists() and not path.is_dir():
+        raise BenchError(f"--results {path} is a file, not a results folder")
+    return path
 
 
 def cmd_leaderboard(args: argparse.Namespace) -> int:
     from pidm_bench.render.leaderboard import write_leaderboard
 
-    paths = write_leaderboard(Path(args.results), args.profile, Path(args.out), args.reference)
+    out = writable_dir(Path(args.out), "--out")
+    paths = write_leaderboard(_results_in(args), args.profile, out, args.reference)
     paths.append(write_index(Path(args.out)))
     print("\n".join(str(p) for p in paths))
     return 0
@@ -160,7 +280,7 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
 def cmd_tables(args: argparse.Namespace) -> int:
     from pidm_bench.render.tables import write_tables
 
-    paths = write_tables(Path(args.results), args.profile, Path(args.out))
+    paths = write_tables(_results_in(args), args.profile, writable_dir(Path(args.out), "--out"))
     paths.append(write_index(Path(args.out)))
     print("\n".join(str(p) for p in paths))
     return 0
@@ -169,7 +289,7 @@ def cmd_tables(args: argparse.Namespace) -> int:
 def cmd_compare_paper(args: argparse.Namespace) -> int:
     from pidm_bench.render.reproduction import write_reproduction
 
-    paths = write_reproduction(Path(args.results), args.profile, Path(args.out))
+    paths = write_reproduction(_results_in(args), args.profile, writable_dir(Path(args.out), "--out"))
     paths.append(write_index(Path(args.out)))
     print("\n".join(str(p) for p in paths))
     return 0
@@ -178,7 +298,8 @@ def cmd_compare_paper(args: argparse.Namespace) -> int:
 def cmd_check_plugin(args: argparse.Namespace) -> int:
     from pidm_bench.conformance import check_plugin
 
-    problems, notes = check_plugin(args.method, args.system, args.profile)
+    isolation = "sandbox" if args.sandbox else args.isolation
+    problems, notes = check_plugin(args.method, args.system, args.profile, args.timeout, isolation)
     for line in notes:
         print(f"ok   {line}")
     for line in problems:
@@ -188,13 +309,13 @@ def cmd_check_plugin(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="pidm-bench", description=__doc__)
+    parser = _Parser(prog="pidm-bench", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("datasets", help="build, verify or describe the frozen datasets")
     p.add_argument("action", choices=["build", "verify", "info"])
     p.add_argument("--system", default="all", help="a system, a comma list, or all")
-    p.add_argument("--workers", type=int, default=2, help="processes for generation")
+    p.add_argument("--workers", type=_POSITIVE_INT, default=2, help="processes for generation")
     p.add_argument(
         "--refreeze",
         action="store_true",
@@ -210,9 +331,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--method", required=True)
         p.add_argument("--system", default="all")
         p.add_argument("--split", default="all", help="id, ood or all")
-        p.add_argument("--trials", type=int, default=None, help="first N trials (default all 30)")
+        p.add_argument("--trials", type=_TRIALS, default=None, help="first N trials (default all 30)")
         p.add_argument("--profile", default=DEFAULT_PROFILE, choices=PROFILES)
-        p.add_argument("--device", default="cpu", help="cpu or cuda[:N]")
+        p.add_argument("--device", type=_device, default="cpu", help="cpu or cuda[:N]")
         p.add_argument("--results", default=str(DEFAULT_RESULTS))
         p.add_argument("--protocol", default=DEFAULT_PROTOCOL)
         p.add_argument(
@@ -222,18 +343,41 @@ def build_parser() -> argparse.ArgumentParser:
             metavar="KEY=VALUE",
             help="override a configuration value (JSON value)",
         )
-        p.add_argument("--batch-size", type=int, default=None)
+        p.add_argument("--batch-size", type=_POSITIVE_INT, default=None)
         p.add_argument(
             "--timeout",
-            type=float,
+            type=_SECONDS,
             default=None,
             metavar="SECONDS",
-            help="give up on a batch after this long (a hanging method fails its trials)",
+            help="stop a reconstruct call after this long (its worker is killed; its trials fail)",
         )
-        p.add_argument("--workers", type=int, default=1, help="systems run in parallel processes")
+        p.add_argument(
+            "--fit-timeout", type=_SECONDS, default=None, metavar="SECONDS", help="the same for fit"
+        )
+        p.add_argument(
+            "--retries",
+            type=_COUNT,
+            default=DEFAULT_RETRIES,
+            help=f"attempts after a trial's first failure, this run and reruns (default {DEFAULT_RETRIES})",
+        )
+        isolation_options(p)
+        p.add_argument("--workers", type=_POSITIVE_INT, default=1, help="systems run in parallel processes")
         p.add_argument("--executor", choices=["processes", "dask"], default="processes")
         p.add_argument("--scheduler", default=None, help="Dask scheduler address")
         p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+    def isolation_options(p: argparse.ArgumentParser) -> None:
+        p.add_argument(
+            "--isolation",
+            choices=ISOLATIONS,
+            default="process",
+            help="where the method runs: a worker process (default), the sandbox, or in-process",
+        )
+        p.add_argument(
+            "--sandbox",
+            action="store_true",
+            help="run the method's worker under bubblewrap: no network, no held-out files",
+        )
 
     p = sub.add_parser("run", help="run a method on the frozen trials")
     run_options(p)
@@ -241,7 +385,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("ablation", help="the lambda_base sweep (N = 5 ID trials, as the paper)")
     run_options(p)
-    p.add_argument("--lambdas", default="0,0.5,1,2,5")
+    p.add_argument("--lambdas", type=_lambdas, default=_lambdas("0,0.5,1,2,5"))
     p.add_argument("--out", default="leaderboard")
     p.set_defaults(func=cmd_ablation, split="id", trials=5)
 
@@ -262,7 +406,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("method")
     p.add_argument("--system", default="lorenz63")
     p.add_argument("--profile", default="smoke", choices=PROFILES)
-    p.set_defaults(func=cmd_check_plugin)
+    p.add_argument("--timeout", type=_SECONDS, default=DEFAULT_TIMEOUT_S, help="limit of every call, seconds")
+    isolation_options(p)
+    p.set_defaults(func=cmd_check_plugin, isolation=None)
     return parser
 
 

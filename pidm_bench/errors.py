@@ -18,3 +18,7 @@ class UnknownNameError(BenchError, KeyError):
 
 class DatasetError(BenchError):
     """A dataset file that is missing, corrupted or edited."""
+
+
+class ConfigError(BenchError):
+    """A configuration override the method does not have, or of the wrong type."""

@@ -141,6 +141,27 @@ class TrainingData:
         return data
 
 
+def _typed_like(method: str, key: str, value: Any, default: Any) -> Any:
+    """``value`` checked against the type of the profile's ``default`` (None takes anything;
+    an int stands for a float; a list for a tuple)."""
+    import json
+
+    from pidm_bench.errors import ConfigError
+
+    if default is None or value is None:
+        return value
+    if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    expected: tuple[type, ...] = (list, tuple) if isinstance(default, (list, tuple)) else (type(default),)
+    if not isinstance(value, expected) or isinstance(value, bool) != isinstance(default, bool):
+        kind = type(default).__name__
+        raise ConfigError(
+            f"--set {key}={json.dumps(value)}: {method}'s {key} takes a value of type {kind} "
+            f"(profile value {json.dumps(default)}); e.g. --set {key}={json.dumps(default)}"
+        )
+    return value
+
+
 class Method(ABC):
     """Base class of every method. Subclasses set the class attributes and ``reconstruct``.
 
@@ -176,19 +197,35 @@ class Method(ABC):
         return config
 
     @classmethod
+    def setting_keys(cls, profile: str) -> list[str]:
+        """Every setting ``--set`` may change at ``profile``: the profile's keys and those of
+        its ``per_system`` tables."""
+        config = cls.profiles.get(profile, {})
+        keys = {k for k in config if k != "per_system"}
+        for overrides in config.get("per_system", {}).values():
+            keys.update(overrides)
+        return sorted(keys)
+
+    @classmethod
     def configure(
         cls, profile: str, system: System | None = None, overrides: dict[str, Any] | None = None
     ) -> dict[str, Any]:
-        """``default_config(profile, system)`` updated by ``overrides`` (``--set``). A whole
-        number given for a setting whose default is a float becomes that float, so
-        ``--set dropout=0`` names the same configuration, and the same cached model, as a
-        profile's ``0.0``."""
+        """``default_config(profile, system)`` updated by ``overrides`` (``--set``). A key the
+        profile does not have, or a value whose type differs from the profile's, is a
+        ConfigError naming the valid keys or the expected type. A whole number given for a
+        setting whose default is a float becomes that float, so ``--set dropout=0`` names
+        the same configuration, and the same cached model, as a profile's ``0.0``."""
+        from pidm_bench.errors import ConfigError
+
         config = cls.default_config(profile, system)
+        valid = cls.setting_keys(profile)
         for key, value in (overrides or {}).items():
-            default = config.get(key)
-            if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
-                value = float(value)
-            config[key] = value
+            if key not in valid:
+                raise ConfigError(
+                    f"{cls.name} has no setting {key!r} at the {profile} profile; "
+                    f"valid settings: {', '.join(valid) or '(none)'}"
+                )
+            config[key] = _typed_like(cls.name, key, value, config.get(key))
         return config
 
     def fit_identity(self) -> dict[str, Any]:

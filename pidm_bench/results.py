@@ -1,6 +1,14 @@
-"""The results store: one JSON record per trial, appended (and flushed to disk) the moment
-the trial finishes, one file per method, profile, system and split. Reading skips a torn
-last line, so a killed run loses at most the trial that was being written."""
+"""The results store: one JSON record per trial attempt, appended (and flushed to disk) the
+moment it finishes, one file per method, profile, system and split.
+
+It is safe under crashes and concurrent runs: every file has a lock (``<file>.lock``) that
+a run holds while it decides what is pending and appends; a torn last line (a kill or power
+loss mid-write) is moved to ``<file>.torn`` before the next append, so it never swallows
+the record written after it; every line is validated against the record schema on read
+(``pidm_bench.record_schema``), and a bad one is named by file and line, left out and
+counted, never a crash; records read twice (the same trial and attempt) are counted once,
+with a warning.
+"""
 
 from __future__ import annotations
 
@@ -8,12 +16,33 @@ import json
 import os
 import warnings
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
+from filelock import FileLock
+
+from pidm_bench.arrays import json_default
+from pidm_bench.record_schema import validate_record
 
 DEFAULT_RESULTS = Path("results")
+
+
+class StaleResultWarning(UserWarning):
+    """Records left out because they were made on test data other than the frozen files."""
+
+
+class InvalidRecordWarning(UserWarning):
+    """Lines of a results file that are not valid records (named by file and line)."""
+
+
+class DuplicateRecordWarning(UserWarning):
+    """The same trial attempt recorded more than once (counted once)."""
+
+
+class TornLineWarning(UserWarning):
+    """A results file whose last line was cut by a crash, repaired before appending."""
 
 
 def trial_key(record: dict[str, Any]) -> tuple:
@@ -35,56 +64,178 @@ def results_file(results_dir: Path, profile: str, method: str, system: str, spli
     return Path(results_dir) / profile / method / f"{system}-{split}.jsonl"
 
 
+@dataclass
+class Scan:
+    """What one read of a results file found: valid records (in file order) and one line
+    per problem (``file:line: reason``)."""
+
+    records: list[dict[str, Any]]
+    problems: list[str]
+
+
+class ResultsFile:
+    """One results file and its lock. The lock is re-entrant within a process, so a run
+    can hold it across a condition while each append takes it again."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.lock = FileLock(str(self.path) + ".lock")
+
+    def scan(self) -> Scan:
+        return scan_file(self.path)
+
+    def append(self, record: dict[str, Any]) -> None:
+        line = json.dumps(record, default=json_default, allow_nan=True) + "\n"
+        with self.lock:
+            self._repair_torn_tail()
+            with open(self.path, "a", encoding="utf-8") as f:
+                f.write(line)
+                f.flush()
+                os.fsync(f.fileno())
+
+    def _repair_torn_tail(self) -> None:
+        """Move a last line without its newline (a write cut by a crash) to ``.torn``."""
+        if not self.path.is_file() or self.path.stat().st_size == 0:
+            return
+        with open(self.path, "rb+") as f:
+            f.seek(-1, os.SEEK_END)
+            if f.read(1) == b"\n":
+                return
+            f.seek(0)
+            data = f.read()
+            cut = data.rfind(b"\n") + 1
+            with open(str(self.path) + ".torn", "ab") as torn:
+                torn.write(data[cut:] + b"\n")
+            f.truncate(cut)
+            f.flush()
+            os.fsync(f.fileno())
+        warnings.warn(
+            f"{self.path}: the last line was cut by a crash ({len(data) - cut} bytes); moved to "
+            f"{self.path.name}.torn before appending (that trial reruns)",
+            TornLineWarning,
+            stacklevel=3,
+        )
+
+
 def append_record(path: Path, record: dict[str, Any]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    line = json.dumps(record, default=_json_default, allow_nan=True) + "\n"
-    with open(path, "a", encoding="utf-8") as f:
-        f.write(line)
-        f.flush()
-        os.fsync(f.fileno())
+    """Append one record to ``path`` under its lock (see ``ResultsFile``)."""
+    ResultsFile(path).append(record)
 
 
-def _json_default(value: Any) -> Any:
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    if hasattr(value, "item"):
-        return value.item()
-    return str(value)
+def scan_file(path: Path) -> Scan:
+    """Every valid record of ``path`` and every bad line, named by file and line."""
+    path = Path(path)
+    records: list[dict[str, Any]] = []
+    problems: list[str] = []
+    if not path.is_file():
+        return Scan(records, problems)
+    with open(path, "rb") as f:
+        data = f.read()
+    lines = data.split(b"\n")
+    torn_tail = not data.endswith(b"\n") and lines[-1] != b""
+    for number, raw in enumerate(lines, start=1):
+        if not raw.strip():
+            continue
+        try:
+            parsed = json.loads(raw)
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            last = number == len(lines) and torn_tail
+            torn = "torn last line (a write cut by a crash; the trial reruns)"
+            reason = torn if last else f"not JSON ({exc})"
+            problems.append(f"{path}:{number}: {reason}")
+            continue
+        record, reason = validate_record(parsed)
+        if record is None:
+            problems.append(f"{path}:{number}: {reason}")
+        else:
+            records.append(record)
+    return Scan(records, problems)
 
 
 def read_records(path: Path) -> Iterator[dict[str, Any]]:
-    if not path.is_file():
-        return
-    with open(path, encoding="utf-8") as f:
-        for line in f:
-            try:
-                yield json.loads(line)
-            except json.JSONDecodeError:
-                continue  # a line torn by a kill mid-write; that trial simply reruns
+    """The valid records of one file (bad lines left out; ``scan_file`` names them)."""
+    yield from scan_file(path).records
 
 
-class StaleResultWarning(UserWarning):
-    """Records left out because they were made on test data other than the frozen files."""
+class Records(list):
+    """Records read from a results folder, with what was left out: ``invalid`` (one
+    ``file:line: reason`` each), ``duplicates`` (repeated trial attempts, counted once) and
+    ``stale`` (made on test files other than the frozen ones)."""
+
+    def __init__(self, records: list[dict], invalid: list[str], duplicates: int, stale: int) -> None:
+        super().__init__(records)
+        self.invalid, self.duplicates, self.stale = invalid, duplicates, stale
+
+    def notes(self) -> list[str]:
+        """One line per kind of record left out, for the rendered pages."""
+        out = []
+        if self.invalid:
+            shown = "; ".join(self.invalid[:3]) + (" ..." if len(self.invalid) > 3 else "")
+            out.append(f"{len(self.invalid)} invalid record lines left out ({shown}).")
+        if self.duplicates:
+            out.append(f"{self.duplicates} duplicated records counted once.")
+        if self.stale:
+            out.append(f"{self.stale} records made on other test files than the frozen ones left out.")
+        return out
 
 
-def load_records(results_dir: Path = DEFAULT_RESULTS, profile: str | None = None) -> list[dict]:
-    """Every record under ``results_dir`` (one profile, or all) made on the frozen test
-    files; records of the default protocol whose test file's sha256 is not the manifest's
-    (a rebuilt or edited file) are left out with a StaleResultWarning."""
+def warn_invalid(problems: list[str], where: Path) -> None:
+    """One InvalidRecordWarning for the bad lines found under ``where`` (none: no warning)."""
+    if problems:
+        warnings.warn(
+            f"{len(problems)} lines under {where} are not valid records and are left out: {problems[0]}"
+            + (" ..." if len(problems) > 1 else ""),
+            InvalidRecordWarning,
+            stacklevel=3,
+        )
+
+
+def dedupe(records: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], int]:
+    """Records with each (trial key, attempt) once, the first kept; and how many were dropped."""
+    seen: set[tuple] = set()
+    kept = []
+    for r in records:
+        key = (*trial_key(r), r.get("attempt", 1))
+        if key not in seen:
+            seen.add(key)
+            kept.append(r)
+    return kept, len(records) - len(kept)
+
+
+def load_records(results_dir: Path = DEFAULT_RESULTS, profile: str | None = None) -> Records:
+    """Every valid record under ``results_dir`` (one profile, or all) made on the frozen
+    test files. What is left out (invalid lines, duplicates, records of the default
+    protocol whose test file's sha256 is not the manifest's) is warned about and counted
+    on the returned ``Records``."""
     root = Path(results_dir)
     pattern = f"{profile}/*/*.jsonl" if profile else "*/*/*.jsonl"
-    records = [r for path in sorted(root.glob(pattern)) for r in read_records(path)]
+    records: list[dict] = []
+    invalid: list[str] = []
+    for path in sorted(root.glob(pattern)):
+        scan = scan_file(path)
+        records += scan.records
+        invalid += scan.problems
+    warn_invalid(invalid, root)
+    records, duplicates = dedupe(records)
+    if duplicates:
+        warnings.warn(
+            f"{duplicates} records under {root} repeat a trial attempt already read and are counted once",
+            DuplicateRecordWarning,
+            stacklevel=2,
+        )
     frozen = _frozen_hashes()
     current = [r for r in records if _on_frozen_data(r, frozen)]
-    if len(current) < len(records):
+    stale = len(records) - len(current)
+    if stale:
         warnings.warn(
-            f"{len(records) - len(current)} records under {root} were made on test files that are "
+            f"{stale} records under {root} were made on test files that are "
             "not the frozen ones (sha256 differs from datasets/manifest.json) and are left out; "
             "rerun those methods to replace them",
             StaleResultWarning,
             stacklevel=2,
         )
-    return current
+    return Records(current, invalid, duplicates, stale)
 
 
 def _frozen_hashes() -> dict[tuple[str, str, str], str]:
@@ -105,7 +256,7 @@ def _on_frozen_data(record: dict[str, Any], frozen: dict[tuple[str, str, str], s
 
 
 def records_frame(records: list[dict]) -> pd.DataFrame:
-    """Flatten records into one row per trial (metrics as columns) for aggregation."""
+    """Flatten records into one row per trial attempt (metrics as columns) for aggregation."""
     rows = []
     for r in records:
         row = {
@@ -115,6 +266,7 @@ def records_frame(records: list[dict]) -> pd.DataFrame:
                 "system",
                 "split",
                 "trial",
+                "attempt",
                 "protocol",
                 "profile",
                 "status",
@@ -122,6 +274,7 @@ def records_frame(records: list[dict]) -> pd.DataFrame:
                 "regime",
                 "oracle",
                 "config_hash",
+                "isolation",
             )
         }
         row.update({f"m.{k}": v for k, v in (r.get("metrics") or {}).items() if not isinstance(v, dict)})

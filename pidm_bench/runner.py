@@ -1,46 +1,51 @@
-"""The trial runner: fit once per method, system and profile (cached), reconstruct the frozen
-trials in batches, score them, and append one record per trial as it finishes.
+"""The trial runner: load each method in a host of its own (a worker process by default, see
+``pidm_bench.isolation``), fit it once per system (cached), reconstruct the frozen trials
+in batches, score them here, where the truth stays, and append one record per attempt.
 
-The runner knows nothing of any one method: it talks to them only through
-``pidm_bench.interface``. A method that raises, returns the wrong shape or NaN is recorded
-(failed or diverged, with the reason) and the run goes on. Trials already recorded are
-skipped, so an interrupted run resumes and a rerun never overwrites a finished result.
-Systems are independent tasks and can be fanned out through any concurrent.futures
-executor (local processes, or a Dask cluster's executor).
+The runner knows nothing of any one method: it talks to a host, and the host to the method
+through ``pidm_bench.interface``. A method that raises, hangs past ``timeout_s``, kills its
+worker or returns the wrong shape or dtype fails the trials of that call (a failed batch is
+retried trial by trial, and a failed trial up to ``retries`` more times, each attempt
+recorded); the run goes on. A results file is locked while a run works on it, so a second
+run of the same condition waits and then skips what the first finished; trials already
+recorded are skipped, so an interrupted run resumes and a rerun never overwrites a finished
+result. Systems are independent tasks and can be fanned out through any
+concurrent.futures executor (local processes, or a Dask cluster's executor).
 """
 
 from __future__ import annotations
 
-import json
 import os
-import queue
-import threading
+import sys
 import time
-import traceback
 from collections import Counter
-from collections.abc import Callable
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from filelock import Timeout
 from tqdm.auto import tqdm
 
-from pidm_bench.batching import make_batch, make_training_data
+from pidm_bench.batching import make_batch
 from pidm_bench.data.api import load_test_set
-from pidm_bench.data.manifest import load_manifest, system_entry
-from pidm_bench.data.paths import cache_dir
 from pidm_bench.data.protocols import DEFAULT_PROTOCOL
 from pidm_bench.data.splits import TEST_SPLITS
 from pidm_bench.data.store import TestSet
-from pidm_bench.interface import DEFAULT_PROFILE, Method, Reconstruction
+from pidm_bench.interface import DEFAULT_PROFILE, Reconstruction
+from pidm_bench.isolation.host import MethodFailure, make_host
+from pidm_bench.isolation.lifetime import die_with_parent
+from pidm_bench.isolation.session import LoadRequest, MethodDescription
 from pidm_bench.lyapunov import max_lyapunov
 from pidm_bench.provenance import base_provenance, config_hash, device_info
+from pidm_bench.record_schema import SCHEMA_VERSION
 from pidm_bench.registry import get_entry
-from pidm_bench.results import DEFAULT_RESULTS, append_record, read_records, results_file, trial_key
-from pidm_bench.scoring import check_output, score_trial
+from pidm_bench.results import DEFAULT_RESULTS, ResultsFile, results_file, trial_key, warn_invalid
+from pidm_bench.scoring import OutputError, check_output, score_trial
 from pidm_bench.systems import SYSTEM_NAMES, get_system
+
+DEFAULT_RETRIES = 1
 
 
 @dataclass
@@ -49,7 +54,11 @@ class RunSpec:
 
     ``overrides`` update the profile's configuration (e.g. ``{"lambda_base": 0.5}``);
     ``label`` names the results folder (default: the method's name), so variants of one
-    method (an ablation) keep separate records.
+    method (an ablation) keep separate records. ``timeout_s`` bounds each reconstruct
+    call, ``fit_timeout_s`` the fit; a failed trial is attempted up to ``retries`` more
+    times (in this run and, while attempts remain, in reruns). ``isolation`` is
+    'process' (a worker process per method and system), 'sandbox' (that worker under
+    bubblewrap) or 'in-process' (trusted code only).
     """
 
     method: str
@@ -65,89 +74,23 @@ class RunSpec:
     label: str | None = None
     progress: bool = True
     timeout_s: float | None = None
+    fit_timeout_s: float | None = None
+    retries: int = DEFAULT_RETRIES
+    isolation: str = "process"
 
     @property
     def name(self) -> str:
         return self.label or self.method
 
-
-def fit_or_load(method: Method, system: str, device: str = "cpu", progress: bool = True) -> dict[str, Any]:
-    """Fit ``method`` or restore it from the model cache (keyed by its fit identity and the
-    manifest's training-data hash). Returns the fit record (timing, data hashes)."""
-    if not method.capabilities.trainable:
-        return {"fit_seconds": 0.0, "cached": False, "training_data": {}}
-    entry = system_entry(load_manifest(), system)
-    identity = {
-        "fit": method.fit_identity(),
-        "system": system,
-        "train_hash": entry["splits"]["train"]["hash"],
-        "val_hash": entry["splits"]["val"]["hash"],
-    }
-    key = config_hash(identity)
-    directory = cache_dir() / "models" / str(identity["fit"].get("method", method.name)) / system / key
-    info_path = directory / "fit_info.json"
-    if info_path.is_file():
-        method.load(directory)
-        info = json.loads(info_path.read_text())
-        info["cached"] = True
-        return info
-    data = make_training_data(system, progress=progress)
-    start = time.perf_counter()
-    facts = method.fit(data)
-    seconds = time.perf_counter() - start
-    directory.mkdir(parents=True, exist_ok=True)
-    method.save(directory)
-    info = {
-        "fit_seconds": round(seconds, 3),
-        "training_data": data.loaded,
-        "model_key": key,
-        "facts": {k: v for k, v in (facts or {}).items() if k != "history"},
-        "device": device,
-    }
-    info_path.write_text(json.dumps(info, indent=1, default=str))
-    info["cached"] = False
-    return info
+    @property
+    def max_attempts(self) -> int:
+        return 1 + max(0, self.retries)
 
 
-class TrialTimeout(Exception):
-    """A method that did not return within the run's ``timeout_s``."""
-
-
-def call_with_timeout(fn: Callable[[Any], Any], arg: Any, timeout_s: float | None) -> Any:
-    """``fn(arg)``, abandoned after ``timeout_s`` seconds. The call runs on a daemon thread,
-    so a method that hangs for good costs its trials, not the run (nor the exit)."""
-    if timeout_s is None:
-        return fn(arg)
-    outcome: queue.Queue = queue.Queue(maxsize=1)
-
-    def target() -> None:
-        try:
-            outcome.put((True, fn(arg)))
-        except BaseException as exc:  # handed to the caller below
-            outcome.put((False, exc))
-
-    threading.Thread(target=target, daemon=True).start()
-    try:
-        ok, value = outcome.get(timeout=timeout_s)
-    except queue.Empty:
-        raise TrialTimeout(
-            f"no result after {timeout_s:g} s; the method hangs or needs a larger --timeout"
-        ) from None
-    if not ok:
-        raise value
-    return value
-
-
-def _error_text(exc: BaseException) -> str:
-    where = traceback.extract_tb(exc.__traceback__)[-1] if exc.__traceback__ else None
-    at = f" (at {Path(where.filename).name}:{where.lineno})" if where else ""
-    return f"{type(exc).__name__}: {exc}{at}".replace("\n", " ")
-
-
-def pending_trials(spec: RunSpec, chash: str, ts: TestSet, n: int) -> list[int]:
-    """The first ``n`` trials of ``ts`` that have no record yet for this method configuration."""
-    path = results_file(spec.results_dir, spec.profile, spec.name, ts.system.name, ts.split)
-    done = {trial_key(r) for r in read_records(path)}
+def pending_trials(rf: ResultsFile, spec: RunSpec, chash: str, ts: TestSet, n: int) -> tuple[list, int]:
+    """``[(trial, attempts so far)]`` of the first ``n`` trials of ``ts`` that still need a
+    run for this configuration, and how many failed trials have used up their attempts.
+    A trial is done once an attempt succeeded (ok or diverged)."""
     stub = {
         "method": spec.name,
         "config_hash": chash,
@@ -156,19 +99,53 @@ def pending_trials(spec: RunSpec, chash: str, ts: TestSet, n: int) -> list[int]:
         "split": ts.split,
         "protocol": ts.protocol,
     }
-    return [i for i in range(n) if trial_key({**stub, "trial": i}) not in done]
+    attempts: Counter = Counter()
+    finished: set = set()
+    scan = rf.scan()
+    warn_invalid(scan.problems, rf.path)  # their trials are not counted as done: they rerun
+    for r in scan.records:
+        key = trial_key(r)
+        attempts[key] += 1
+        if r["status"] != "failed":
+            finished.add(key)
+    todo, exhausted = [], 0
+    for i in range(n):
+        key = trial_key({**stub, "trial": i})
+        if key in finished:
+            continue
+        if attempts[key] >= spec.max_attempts:
+            exhausted += 1
+            continue
+        todo.append((i, attempts[key]))
+    return todo, exhausted
+
+
+def _hold(rf: ResultsFile, progress: bool) -> None:
+    """Take ``rf``'s lock, saying so when another run holds it."""
+    try:
+        rf.lock.acquire(timeout=1)
+    except Timeout:
+        print(f"pidm-bench: waiting for {rf.path}: another run is writing it", file=sys.stderr)
+        rf.lock.acquire()
 
 
 class _ConditionRun:
-    """Runs the pending trials of one system and split for one fitted method."""
+    """Runs the pending trials of one system and split on one fitted method."""
 
     def __init__(
-        self, spec: RunSpec, method: Method | None, ts: TestSet, fit_info: dict, base: dict, counts: Counter
+        self,
+        spec: RunSpec,
+        host: Any,
+        description: MethodDescription | None,
+        ts: TestSet,
+        rf: ResultsFile,
+        fit_info: dict,
+        base: dict,
+        counts: Counter,
     ):
-        self.spec, self.method, self.ts, self.fit_info, self.base = spec, method, ts, fit_info, base
-        self.path = results_file(spec.results_dir, spec.profile, spec.name, ts.system.name, ts.split)
+        self.spec, self.host, self.description, self.ts, self.rf = spec, host, description, ts, rf
+        self.fit_info, self.base, self.counts = fit_info, base, counts
         self.scale = ts.normalisation.state_scale
-        self.counts = counts
         self._mle_truth: dict[int, float] = {}
 
     def mle_truth(self, i: int) -> float:
@@ -179,21 +156,32 @@ class _ConditionRun:
         return self._mle_truth[i]
 
     def reconstruct(self, indices: list[int]) -> Reconstruction:
-        batch = make_batch(self.ts, indices, oracle=self.method.capabilities.oracle)
-        rec = call_with_timeout(self.method.reconstruct, batch, self.spec.timeout_s)
-        check_output(
-            rec.states,
-            rec.params,
-            self.ts.system,
-            len(indices),
-            len(self.ts.times),
-            self.method.capabilities.estimates_parameters,
-        )
+        """The method's reconstruction of ``indices``, checked; any failure a MethodFailure."""
+        assert self.description is not None
+        caps = self.description.caps
+        batch = make_batch(self.ts, indices, oracle=caps.oracle)
+        rec = self.host.reconstruct(batch, self.spec.timeout_s)
+        try:
+            check_output(
+                rec.states,
+                rec.params,
+                self.ts.system,
+                len(indices),
+                len(self.ts.times),
+                caps.estimates_parameters,
+                rec.samples,
+            )
+        except OutputError as exc:
+            raise MethodFailure(str(exc)) from None
+        diagnostics = rec.diagnostics
+        if diagnostics is not None and len(diagnostics) != len(indices):
+            raise MethodFailure(f"diagnostics has {len(diagnostics)} entries for {len(indices)} trials")
         return rec
 
     def record(
         self,
         i: int,
+        attempt: int,
         status: str,
         seconds: float,
         metrics: dict | None = None,
@@ -201,14 +189,17 @@ class _ConditionRun:
         diagnostics: dict | None = None,
     ) -> None:
         self.counts[status] += 1
-        append_record(
-            self.path,
+        if attempt > 1:
+            self.counts["retried"] += 1
+        self.rf.append(
             {
+                "schema_version": SCHEMA_VERSION,
                 **self.base,
                 "system": self.ts.system.name,
                 "split": self.ts.split,
                 "protocol": self.ts.protocol,
                 "trial": i,
+                "attempt": attempt,
                 "regime": str(self.ts.regimes[i]),
                 "status": status,
                 "error": error,
@@ -228,10 +219,10 @@ class _ConditionRun:
             },
         )
 
-    def score_and_record(self, indices: list[int], rec: Reconstruction, seconds: float) -> None:
-        per_trial = seconds / len(indices)
-        for b, i in enumerate(indices):
-            diagnostics = (rec.diagnostics or [{}] * len(indices))[b] or {}
+    def score_and_record(self, todo: list[tuple[int, int]], rec: Reconstruction, seconds: float) -> None:
+        per_trial = seconds / len(todo)
+        for b, (i, before) in enumerate(todo):
+            diagnostics = (rec.diagnostics or [{}] * len(todo))[b] or {}
             p_hat = None if rec.params is None else np.asarray(rec.params)[b]
             status, metrics = score_trial(
                 self.ts.system,
@@ -246,94 +237,134 @@ class _ConditionRun:
             )
             if diagnostics.get("diverged"):
                 status = "diverged"
-            self.record(i, status, per_trial, metrics, diagnostics=diagnostics)
+            self.record(i, before + 1, status, per_trial, metrics, diagnostics=diagnostics)
 
-    def run(self, indices: list[int], bar: tqdm) -> None:
-        size = self.spec.batch_size or int(self.method.config.get("batch_size", 10))
-        for start in range(0, len(indices), size):
-            chunk = indices[start : start + size]
+    def attempt(self, todo: list[tuple[int, int]]) -> str | None:
+        """One call for the trials ``todo``: scored and recorded, or the failure's cause."""
+        t0 = time.perf_counter()
+        try:
+            rec = self.reconstruct([i for i, _ in todo])
+        except MethodFailure as exc:
+            return str(exc)
+        self.score_and_record(todo, rec, time.perf_counter() - t0)
+        return None
+
+    def run_single(self, i: int, before: int) -> None:
+        """Trial ``i`` alone, attempted until it succeeds or its attempts are used up."""
+        while before < self.spec.max_attempts:
             t0 = time.perf_counter()
-            try:
-                rec = self.reconstruct(chunk)
-            except Exception:  # isolate the failing trials: retry one by one
-                for i in chunk:
-                    t1 = time.perf_counter()
-                    try:
-                        single = self.reconstruct([i])
-                    except Exception as exc:
-                        self.record(i, "failed", time.perf_counter() - t1, error=_error_text(exc))
-                    else:
-                        self.score_and_record([i], single, time.perf_counter() - t1)
-                    bar.update()
-                continue
-            self.score_and_record(chunk, rec, time.perf_counter() - t0)
+            error = self.attempt([(i, before)])
+            if error is None:
+                return
+            before += 1
+            self.record(i, before, "failed", time.perf_counter() - t0, error=error)
+
+    def fail_all(self, todo: list[tuple[int, int]], error: str) -> None:
+        for i, before in todo:
+            self.record(i, before + 1, "failed", 0.0, error=error)
+
+    def run(self, todo: list[tuple[int, int]], bar: tqdm) -> None:
+        default = int((self.description.config if self.description else {}).get("batch_size", 10))
+        size = max(1, self.spec.batch_size or default)
+        for start in range(0, len(todo), size):
+            chunk = todo[start : start + size]
+            if len(chunk) == 1 or self.attempt(chunk) is not None:
+                for i, before in chunk:  # isolate the failing trials: one by one
+                    self.run_single(i, before)
             bar.update(len(chunk))
+
+
+def _provenance(spec: RunSpec, description: MethodDescription | None) -> dict[str, Any]:
+    entry = get_entry(spec.method)
+    out = {
+        **base_provenance(),
+        "method_source": entry.distribution,
+        "method_version": entry.version,
+        "isolation": spec.isolation,
+        **device_info(spec.device),
+    }
+    if description is not None:
+        out.update({"method_class_version": description.version, "config": description.config})
+    return out
 
 
 def run_system(spec: RunSpec, system: str) -> dict[str, Any]:
     """Run ``spec`` on one system (every split). Returns counts by status. Never raises for
-    a method's failure: that is recorded per trial."""
+    a method's failure (that is recorded per trial); a configuration the method rejects
+    is a ConfigError."""
     sys_ = get_system(system)
-    entry = get_entry(spec.method)
-    provenance = {
-        **base_provenance(),
-        "method_source": entry.distribution,
-        "method_version": entry.version,
-        **device_info(spec.device),
-    }
+    request = LoadRequest(spec.method, spec.profile, system, spec.overrides, spec.device)
+    host = make_host(request, spec.isolation, [spec.results_dir])
+    try:
+        return _run_on_host(spec, sys_.name, host)
+    finally:
+        host.close()
+
+
+def _run_on_host(spec: RunSpec, system: str, host: Any) -> dict[str, Any]:
+    description: MethodDescription | None = None
     setup_error = None
     try:
-        cls = entry.load()
-        config = cls.configure(spec.profile, sys_, spec.overrides)
-        chash = config_hash({"config": config, "version": cls.version})
-        oracle, labels = cls.capabilities.oracle, cls.capabilities.labels()
-        provenance.update({"method_class_version": cls.version, "config": config})
-    except Exception as exc:  # a plugin that does not import: its trials fail, the run goes on
+        description = host.start()
+        chash = config_hash({"config": description.config, "version": description.version})
+    except MethodFailure as exc:  # a plugin that does not load: its trials fail, the run goes on
         setup_error = str(exc)
-        chash, oracle, labels = config_hash({"unloadable": spec.method, "error": setup_error}), False, []
+        chash = config_hash({"unloadable": spec.method, "error": setup_error})
     base = {
         "method": spec.name,
         "base_method": spec.method,
         "profile": spec.profile,
         "config_hash": chash,
-        "oracle": oracle,
-        "capabilities": labels,
-        "provenance": provenance,
+        "oracle": bool(description and description.caps.oracle),
+        "capabilities": description.caps.labels() if description else [],
+        "isolation": spec.isolation,
+        "provenance": _provenance(spec, description),
     }
     test_sets = {split: load_test_set(system, split, spec.protocol) for split in spec.splits}
-    todo = {
-        split: pending_trials(spec, chash, ts, len(ts) if spec.trials is None else spec.trials)
-        for split, ts in test_sets.items()
+    files = {
+        split: ResultsFile(results_file(spec.results_dir, spec.profile, spec.name, system, split))
+        for split in spec.splits
     }
+
+    def plan(split: str) -> tuple[list, int]:
+        ts = test_sets[split]
+        return pending_trials(files[split], spec, chash, ts, len(ts) if spec.trials is None else spec.trials)
+
     counts: Counter = Counter()
-    wanted = sum(len(ts) if spec.trials is None else min(spec.trials, len(ts)) for ts in test_sets.values())
-    counts["skipped"] = wanted - sum(map(len, todo.values()))
-    if not any(todo.values()):
+    if not any(plan(split)[0] for split in spec.splits):
+        counts["skipped"] = sum(min(spec.trials or len(ts), len(ts)) for ts in test_sets.values())
         return dict(counts)
-    method: Method | None = None
     fit_info: dict[str, Any] = {}
     fit_error = setup_error
     if fit_error is None:
         try:
-            method = cls(sys_, config, spec.device)
-            fit_info = fit_or_load(method, system, spec.device, spec.progress)
-        except Exception as exc:  # a method that cannot even be fitted fails all its trials
-            fit_error = f"fit failed: {_error_text(exc)}"
-    for split, indices in todo.items():
-        cond = _ConditionRun(spec, method, test_sets[split], fit_info, base, counts)
-        if fit_error is not None:
-            for i in indices:
-                cond.record(i, "failed", 0.0, error=fit_error)
-            continue
-        bar = tqdm(
-            total=len(indices), desc=f"{spec.name} {system} {split}", disable=not spec.progress, unit="trial"
-        )
-        cond.run(indices, bar)
-        bar.close()
-    return dict(counts)
+            fit_info = host.fit(spec.progress, spec.fit_timeout_s)
+        except MethodFailure as exc:  # a method that cannot even be fitted fails all its trials
+            fit_error = f"fit failed: {exc}"
+    for split in spec.splits:
+        rf = files[split]
+        _hold(rf, spec.progress)
+        try:
+            todo, exhausted = plan(split)  # again, under the lock: another run may have done some
+            wanted = len(test_sets[split]) if spec.trials is None else spec.trials
+            counts["skipped"] += wanted - len(todo) - exhausted
+            counts["failed_earlier"] += exhausted
+            cond = _ConditionRun(spec, host, description, test_sets[split], rf, fit_info, base, counts)
+            if fit_error is not None:
+                cond.fail_all(todo, fit_error)
+                continue
+            bar = tqdm(
+                total=len(todo), desc=f"{spec.name} {system} {split}", disable=not spec.progress, unit="trial"
+            )
+            cond.run(todo, bar)
+            bar.close()
+        finally:
+            rf.lock.release()
+    return {k: v for k, v in counts.items() if v or k == "skipped"}
 
 
 def _init_worker(threads: int) -> None:
+    die_with_parent()  # a killed run takes its system processes (and their workers) with it
     os.environ.setdefault("OMP_NUM_THREADS", str(threads))
 
 

@@ -16,18 +16,36 @@ class OutputError(ValueError):
     """A method returned something that does not fit the interface (shape, type)."""
 
 
-def check_output(
-    states: Any, params: Any, system: System, n_trials: int, length: int, estimates_parameters: bool
-) -> None:
-    """Raise a one-line OutputError when a method's output has the wrong shape."""
-    expected = (n_trials, length, system.state_dim)
-    shape = getattr(states, "shape", None)
+def _float_array(name: str, value: Any, expected: tuple[int, ...], layout: str) -> None:
+    """Raise a one-line OutputError unless ``value`` is a real floating array of ``expected``
+    shape (a str, bool, integer or complex array is refused, not cast: casting would drop
+    an imaginary part or score text)."""
+    shape = getattr(value, "shape", None)
     if shape is None or tuple(shape) != expected:
-        raise OutputError(f"states have shape {shape}, expected {expected} (trials, steps, state channels)")
+        raise OutputError(f"{name} have shape {shape}, expected {expected} ({layout})")
+    dtype = np.asarray(value).dtype
+    if dtype.kind != "f":
+        raise OutputError(f"{name} have dtype {dtype}, expected a real floating dtype (float32 or float64)")
+
+
+def check_output(
+    states: Any,
+    params: Any,
+    system: System,
+    n_trials: int,
+    length: int,
+    estimates_parameters: bool,
+    samples: Any = None,
+) -> None:
+    """Raise a one-line OutputError when a method's output has the wrong shape or dtype."""
+    _float_array("states", states, (n_trials, length, system.state_dim), "trials, steps, state channels")
     if estimates_parameters:
-        pshape = getattr(params, "shape", None)
-        if pshape is None or tuple(pshape) != (n_trials, system.param_dim):
-            raise OutputError(f"params have shape {pshape}, expected {(n_trials, system.param_dim)}")
+        _float_array("params", params, (n_trials, system.param_dim), "trials, parameters")
+    if samples is not None:
+        shape = getattr(samples, "shape", ())
+        n_samples = shape[1] if len(shape) == 4 else -1
+        expected = (n_trials, n_samples, length, system.state_dim)
+        _float_array("samples", samples, expected, "trials, samples, steps, channels")
 
 
 def score_trial(

@@ -12,8 +12,8 @@ import numpy as np
 
 from pidm_bench import metrics
 from pidm_bench.interface import Method
+from pidm_bench.model_cache import fit_or_load
 from pidm_bench.registry import get_method
-from pidm_bench.runner import fit_or_load
 from pidm_bench.systems import System
 
 

@@ -23,3 +23,74 @@ def _quiet_torch_threads():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(before)
+
+
+@pytest.fixture(scope="session")
+def plugin_path(tmp_path_factory):
+    """The example plugin and the suite's broken and hostile test plugins, installed with
+    pip into a folder of their own (no global change)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    target = tmp_path_factory.mktemp("plugins")
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--no-deps",
+            "--no-build-isolation",
+            "--target",
+            str(target),
+            str(root / "examples" / "plugin"),
+            str(root / "tests" / "plugins"),
+        ],
+        check=True,
+    )
+    return target
+
+
+@pytest.fixture
+def plugins(plugin_path, monkeypatch):
+    """The installed plugins visible to this process's registry and to every worker and
+    command it starts."""
+    import os
+
+    from pidm_bench.registry import registry
+
+    monkeypatch.syspath_prepend(str(plugin_path))
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(plugin_path), os.environ.get("PYTHONPATH", "")]))
+    registry.cache_clear()
+    yield plugin_path
+    registry.cache_clear()
+
+
+@pytest.fixture
+def hold_last_args():
+    """The command line of a slow run of the example plugin (one trial per call, a delay per
+    trial), for the tests that kill or race runs: ``hold_last_args(trials, delay, *extra)``."""
+
+    def build(trials: int, delay: float, *extra: str) -> list[str]:
+        return [
+            "run",
+            "--method",
+            "hold-last",
+            "--system",
+            "rossler",
+            "--split",
+            "id",
+            "--trials",
+            str(trials),
+            "--batch-size",
+            "1",
+            "--set",
+            f"delay_s={delay}",
+            "--quiet",
+            *extra,
+        ]
+
+    return build

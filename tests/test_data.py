@@ -115,7 +115,8 @@ def test_verify_names_a_changed_file_and_the_fix(tmp_path, monkeypatch):
     data[len(data) // 2] ^= 0x01
     target.write_bytes(bytes(data))
     problems = build_mod.verify(copy)
-    assert len(problems) == 1 and target.name in problems[0] and "pidm-bench datasets build" in problems[0]
+    # outside a checkout the fix is a reinstall (a rebuild would freeze other trajectories)
+    assert len(problems) == 1 and target.name in problems[0] and "PIDM_BENCH_DATASETS" in problems[0]
     monkeypatch.setenv("PIDM_BENCH_DATASETS", str(copy))
     with pytest.raises(DatasetError, match="sha256"):
         load_test_set("rossler", "id")

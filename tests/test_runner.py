@@ -7,19 +7,13 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from pidm_bench import runner as runner_mod
-from pidm_bench.interface import Capabilities, Method, Reconstruction
-from pidm_bench.registry import MethodEntry
 from pidm_bench.render.leaderboard import write_leaderboard
 from pidm_bench.results import load_records
 from pidm_bench.runner import RunSpec, run
-
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "plugin"
 
 
 def _spec(results_dir, method="linear-interp", **kw):
@@ -66,50 +60,17 @@ def test_records_on_other_test_data_are_rerun_and_left_out(results_dir):
         assert sorted(r["trial"] for r in load_records(results_dir)) == [0, 1, 2, 3]
 
 
-class _Flaky(Method):
-    """Fails on the trial whose observations start highest, returns NaN for another."""
-
-    name = "flaky"
-    capabilities = Capabilities()
-    profiles = {"smoke": {"batch_size": 4}, "cpu": {}, "paper": {}}
-
-    def reconstruct(self, batch):
-        first = np.nanmax(batch.y[:, :, 0], axis=1)
-        if len(batch) > 1:
-            raise RuntimeError("batch failure")
-        if first[0] == _Flaky.bad:
-            raise ValueError("this trial breaks the method")
-        states = np.nan_to_num(batch.y, nan=0.0)
-        if first[0] == _Flaky.nan:
-            states[:, 5] = np.nan
-        return Reconstruction(states=states)
+def _key(ts, i):
+    """What the test plugins pick a trial by: its largest first-channel observation."""
+    return float(np.nanmax(ts.y[i, :, 0]))
 
 
-class _WrongShape(Method):
-    name = "wrong-shape"
-    capabilities = Capabilities()
-    profiles = {"smoke": {}, "cpu": {}, "paper": {}}
-
-    def reconstruct(self, batch):
-        return Reconstruction(states=np.zeros((len(batch), 10, 3)))
-
-
-def _fake_entry(cls):
-    return MethodEntry(cls.name, f"tests:{cls.__name__}", "tests", "0", None)  # type: ignore[arg-type]
-
-
-def test_failing_and_diverging_trials_are_recorded_and_the_run_goes_on(results_dir, monkeypatch, tmp_path):
+def test_failing_and_diverging_trials_are_recorded_and_the_run_goes_on(results_dir, plugins, tmp_path):
     from pidm_bench.data.api import load_test_set
 
     ts = load_test_set("lorenz63", "id")
-    maxima = np.nanmax(ts.y[:4, :, 0], axis=1)
-    _Flaky.bad, _Flaky.nan = maxima[1], maxima[2]
-    entries = {c.name: _fake_entry(c) for c in (_Flaky, _WrongShape)}
-    classes = {"flaky": _Flaky, "wrong-shape": _WrongShape}
-    monkeypatch.setattr(MethodEntry, "load", lambda self: classes[self.name])
-    monkeypatch.setattr(runner_mod, "get_entry", lambda name: entries[name])
-    run(_spec(results_dir, "flaky"))
-    run(_spec(results_dir, "wrong-shape"))
+    run(_spec(results_dir, "flaky", overrides={"bad": [_key(ts, 1)], "nan": _key(ts, 2)}, retries=0))
+    run(_spec(results_dir, "wrong-shape", retries=0))
     by = {(r["method"], r["trial"]): r for r in load_records(results_dir)}
     assert [by[("flaky", i)]["status"] for i in range(4)] == ["ok", "failed", "diverged", "ok"]
     assert "this trial breaks the method" in by[("flaky", 1)]["error"]
@@ -119,28 +80,6 @@ def test_failing_and_diverging_trials_are_recorded_and_the_run_goes_on(results_d
     text = (tmp_path / "board" / "leaderboard_conditions.md").read_text()
     assert "flaky" in text and "wrong-shape" in text
     assert any(p.suffix == ".tex" for p in paths) and any(p.suffix == ".html" for p in paths)
-
-
-@pytest.fixture(scope="module")
-def plugin_path(tmp_path_factory):
-    """The example plugin installed with pip into a folder of its own (no global change)."""
-    target = tmp_path_factory.mktemp("plugin")
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pip",
-            "install",
-            "--quiet",
-            "--no-deps",
-            "--no-build-isolation",
-            "--target",
-            str(target),
-            str(EXAMPLE),
-        ],
-        check=True,
-    )
-    return target
 
 
 def _cli(args, plugin_path, results_dir, **kw):
@@ -174,23 +113,8 @@ def test_a_pip_installed_plugin_is_listed_checked_and_run(plugin_path, results_d
     assert len(load_records(results_dir, "cpu")) == 2
 
 
-def test_a_killed_run_resumes_without_losing_or_duplicating_a_trial(plugin_path, results_dir):
-    args = [
-        "run",
-        "--method",
-        "hold-last",
-        "--system",
-        "rossler",
-        "--split",
-        "id",
-        "--trials",
-        "12",
-        "--batch-size",
-        "1",
-        "--set",
-        "delay_s=0.4",
-        "--quiet",
-    ]
+def test_a_killed_run_resumes_without_losing_or_duplicating_a_trial(plugin_path, results_dir, hold_last_args):
+    args = hold_last_args(12, 0.4)
     proc = _cli(args, plugin_path, results_dir)
     files = lambda: list(results_dir.glob("cpu/hold-last/*.jsonl"))  # noqa: E731
     deadline = time.time() + 240
@@ -227,27 +151,14 @@ def test_cli_errors_are_one_line(results_dir):
         assert proc.stderr.count("\n") == 1 and "valid" in proc.stderr
 
 
-class _Hangs(Method):
-    name = "hangs"
-    capabilities = Capabilities()
-    profiles = {"smoke": {"batch_size": 1}, "cpu": {}, "paper": {}}
-
-    def reconstruct(self, batch):
-        if np.nanmax(batch.y[0, :, 0]) == _Hangs.stuck:
-            time.sleep(3600)
-        return Reconstruction(states=np.nan_to_num(batch.y, nan=0.0))
-
-
-def test_a_hanging_trial_times_out_and_the_run_goes_on(results_dir, monkeypatch):
+def test_a_hanging_trial_times_out_and_the_run_goes_on(results_dir, plugins):
     from pidm_bench.data.api import load_test_set
 
-    _Hangs.stuck = np.nanmax(load_test_set("lorenz63", "id").y[1, :, 0])
-    monkeypatch.setattr(MethodEntry, "load", lambda self: _Hangs)
-    monkeypatch.setattr(runner_mod, "get_entry", lambda name: _fake_entry(_Hangs))
-    run(_spec(results_dir, "hangs", timeout_s=2.0))
+    stuck = _key(load_test_set("lorenz63", "id"), 1)
+    run(_spec(results_dir, "hangs", timeout_s=2.0, overrides={"stuck": stuck}, retries=0))
     status = {r["trial"]: (r["status"], r["error"]) for r in load_records(results_dir)}
     assert [status[i][0] for i in range(4)] == ["ok", "failed", "ok", "ok"]
-    assert "no result after 2 s" in status[1][1]
+    assert "no answer to reconstruct after 2 s" in status[1][1]
 
 
 def test_systems_fan_out_to_local_processes(results_dir):
@@ -271,23 +182,11 @@ def test_listing_methods_does_not_import_torch():
     assert out.strip().splitlines()[-1] == "False"
 
 
-def test_a_plugin_that_does_not_import_fails_its_trials_and_is_shown(results_dir, monkeypatch, tmp_path):
-    from pidm_bench.registry import PluginError
-
-    def broken(self):
-        raise PluginError(
-            "method 'ghost' (ghost:Method from ghost-plugin) does not import: "
-            "ModuleNotFoundError: No module named 'ghost'; fix or reinstall that package"
-        )
-
-    monkeypatch.setattr(MethodEntry, "load", broken)
-    monkeypatch.setattr(
-        runner_mod, "get_entry", lambda name: MethodEntry("ghost", "ghost:Method", "ghost-plugin", "1", None)
-    )
-    counts = run(_spec(results_dir, "ghost"))
+def test_a_plugin_that_does_not_import_fails_its_trials_and_is_shown(results_dir, plugins, tmp_path):
+    counts = run(_spec(results_dir, "ghost", retries=0))
     assert counts["lorenz63"]["failed"] == 4
     records = load_records(results_dir)
-    assert all("does not import" in r["error"] for r in records)
+    assert all("does not import" in r["error"] and "missing_module" in r["error"] for r in records)
     write_leaderboard(results_dir, "smoke", tmp_path / "board", reference="ghost")
     assert "ghost" in (tmp_path / "board" / "leaderboard_conditions.md").read_text()
 
@@ -312,6 +211,7 @@ def test_a_whole_number_override_of_a_float_setting_names_the_profiles_configura
     cached model of) the profile's ``0.0``, while a real change hashes differently."""
     from methods.csdi import CSDI
     from pidm_bench.cli import parse_overrides
+    from pidm_bench.errors import ConfigError
     from pidm_bench.provenance import config_hash
     from pidm_bench.systems import get_system
 
@@ -321,4 +221,7 @@ def test_a_whole_number_override_of_a_float_setting_names_the_profiles_configura
     assert isinstance(same["dropout"], float)
     assert config_hash(same) == config_hash(profile)
     assert config_hash(CSDI.configure("cpu", system, parse_overrides(["dropout=1"]))) != config_hash(profile)
-    assert CSDI.configure("cpu", system, {"progress": True})["progress"] is True  # new keys pass through
+    with pytest.raises(ConfigError, match="no setting 'progress'.*valid settings: .*dropout"):
+        CSDI.configure("cpu", system, {"progress": True})
+    with pytest.raises(ConfigError, match="epochs takes a value of type int"):
+        CSDI.configure("cpu", system, parse_overrides(["epochs=abc"]))

@@ -10,13 +10,14 @@ import numpy as np
 
 from pidm_bench.data.cache import combined_hash, trajectories, trajectory_hash
 from pidm_bench.data.generate import GeneratorSettings
-from pidm_bench.data.manifest import load_manifest, system_entry
+from pidm_bench.data.manifest import load_manifest, manifest_path, system_entry
 from pidm_bench.data.normalisation import Normalisation
-from pidm_bench.data.paths import cache_dir, datasets_dir, test_file_name
+from pidm_bench.data.paths import cache_dir, datasets_dir, restore_hint, test_file_name
 from pidm_bench.data.protocols import DEFAULT_PROTOCOL, get_protocol
 from pidm_bench.data.splits import TEST_SPLITS, TRAINING_SPLITS, get_split
 from pidm_bench.data.store import TestSet, read_test_set, sha256_file, write_test_set
-from pidm_bench.errors import UnknownNameError
+from pidm_bench.errors import DatasetError, UnknownNameError
+from pidm_bench.isolation import guard
 from pidm_bench.systems import System, get_system
 
 
@@ -99,10 +100,18 @@ def load_test_set(
     get_system(system)
     if split not in TEST_SPLITS:
         raise UnknownNameError("test split", split, list(TEST_SPLITS))
+    guard.refuse(f"load the {system} {split} test set")
     proto = get_protocol(protocol)
     directory = directory or datasets_dir()
-    f = system_entry(load_manifest(directory), system)["files"][split]
+    entry = system_entry(load_manifest(directory), system)
+    f = entry["files"][split]
     frozen = read_test_set(directory / f["path"], expected_sha256=f["sha256"])
+    if frozen.normalisation.to_dict() != entry["normalisation"]:
+        path = manifest_path(directory)
+        raise DatasetError(
+            f"{path}: the normalisation of {system} differs from the one frozen in {f['path']}; "
+            f"{restore_hint(path)}"
+        )
     if proto.name == f["protocol"]:
         return frozen
     path = cache_dir() / "protocols" / test_file_name(system, split, proto.name)

@@ -14,12 +14,12 @@ import scipy
 from pidm_bench import __version__
 from pidm_bench.data.cache import combined_hash, trajectories, trajectory_hash
 from pidm_bench.data.generate import GeneratorSettings, Trajectory
-from pidm_bench.data.manifest import load_manifest, save_manifest
+from pidm_bench.data.manifest import load_manifest, manifest_path, manifest_problems, save_manifest
 from pidm_bench.data.normalisation import Normalisation
-from pidm_bench.data.paths import datasets_dir, test_file_name
+from pidm_bench.data.paths import datasets_dir, restore_hint, test_file_name
 from pidm_bench.data.protocols import DEFAULT_PROTOCOL, Protocol, get_protocol
 from pidm_bench.data.splits import SPLITS, TEST_SPLITS, TRAINING_SPLITS
-from pidm_bench.data.store import TestSet, sha256_file, write_test_set
+from pidm_bench.data.store import TestSet, read_metadata, sha256_file, write_test_set
 from pidm_bench.errors import DatasetError
 from pidm_bench.systems import SYSTEM_NAMES, get_system
 
@@ -74,7 +74,7 @@ def build(
     directory = directory or datasets_dir()
     directory.mkdir(parents=True, exist_ok=True)
     try:
-        manifest = load_manifest(directory)
+        manifest = load_manifest(directory, check=False)
     except DatasetError:
         manifest = {"systems": {}}
     protocol = get_protocol(DEFAULT_PROTOCOL)
@@ -171,20 +171,29 @@ def _stamp(manifest: dict, settings: GeneratorSettings, protocol: Protocol, work
 
 
 def verify(directory: Path | None = None) -> list[str]:
-    """Every problem with the committed files, one line each naming the file and the fix."""
+    """Every problem with the committed files, one line each naming the file and the fix:
+    the manifest's structure and hashes (every system of the suite present), each frozen
+    file's sha256, and each file's own metadata against the manifest's normalisation."""
     directory = directory or datasets_dir()
-    manifest = load_manifest(directory)
-    problems = []
-    for name, entry in manifest["systems"].items():
-        rebuild = f"rebuild with 'pidm-bench datasets build --system {name}'"
-        for f in entry["files"].values():
-            path = directory / f["path"]
-            if not path.is_file():
-                problems.append(f"{f['path']}: missing; {rebuild}")
-            elif sha256_file(path) != f["sha256"]:
+    path = manifest_path(directory)
+    manifest = load_manifest(directory, check=False)
+    problems = [f"{path.name}: {p}; {restore_hint(path)}" for p in manifest_problems(manifest)]
+    systems = manifest.get("systems") if isinstance(manifest, dict) else None
+    for name, entry in systems.items() if isinstance(systems, dict) else []:
+        for f in (entry.get("files") or {}).values() if isinstance(entry, dict) else []:
+            if not isinstance(f, dict) or "path" not in f:
+                continue
+            file = directory / f["path"]
+            if not file.is_file():
+                problems.append(f"{f['path']}: missing; {restore_hint(file)}")
+            elif sha256_file(file) != f.get("sha256"):
                 problems.append(
-                    f"{f['path']}: sha256 differs from the manifest (changed bytes); "
-                    f"restore with 'git checkout -- datasets/{f['path']}' or {rebuild}"
+                    f"{f['path']}: sha256 differs from the manifest (changed bytes); {restore_hint(file)}"
+                )
+            elif read_metadata(file).get("normalisation") != entry.get("normalisation"):
+                problems.append(
+                    f"{path.name}: the normalisation of {name} differs from the one frozen in {f['path']}; "
+                    f"{restore_hint(path)}"
                 )
     return problems
 

@@ -14,7 +14,8 @@ from tqdm.auto import tqdm
 
 from pidm_bench.data.generate import GeneratorSettings, Trajectory, generate_trajectory
 from pidm_bench.data.paths import cache_dir
-from pidm_bench.data.splits import SplitSpec
+from pidm_bench.data.splits import SPLITS, TEST_SPLITS, SplitSpec
+from pidm_bench.isolation import guard
 from pidm_bench.systems import get_system
 
 
@@ -78,6 +79,8 @@ def trajectories(
 ) -> list[Trajectory]:
     """The trajectories ``indices`` (default: the whole split) of ``system``'s ``split``,
     from the cache where present, generated on ``workers`` processes where not."""
+    if split.seed in {SPLITS[s].seed for s in TEST_SPLITS}:
+        guard.refuse(f"generate the {system} test trajectories (seed {split.seed})")
     indices = list(split.indices if indices is None else indices)
     found = {i: _load(_path(system, split, i)) if use_cache else None for i in indices}
     missing = [i for i, t in found.items() if t is None]

@@ -28,3 +28,16 @@ def cache_dir() -> Path:
 
 def test_file_name(system: str, split: str, protocol: str) -> str:
     return f"{system}-{split}-{protocol}.parquet"
+
+
+def restore_hint(path: Path) -> str:
+    """The command that really restores a frozen file: git in a checkout, otherwise a
+    reinstall of the package (or pointing ``PIDM_BENCH_DATASETS`` at a good copy)."""
+    path = Path(path).resolve()
+    for parent in path.parents:
+        if (parent / ".git").exists():
+            return f"restore it with 'git -C {parent} checkout -- {path.relative_to(parent)}'"
+    return (
+        "restore it by reinstalling pidm-bench (pip install --force-reinstall pidm-bench) "
+        "or set PIDM_BENCH_DATASETS to a folder holding the frozen files"
+    )

@@ -20,6 +20,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from pidm_bench.data.normalisation import Normalisation
+from pidm_bench.data.paths import restore_hint
 from pidm_bench.errors import DatasetError
 from pidm_bench.systems import System, get_system
 
@@ -124,13 +125,12 @@ def read_test_set(path: Path, expected_sha256: str | None = None) -> TestSet:
     """Read a test file; with ``expected_sha256`` any changed byte is a one-line error."""
     path = Path(path)
     if not path.is_file():
-        raise DatasetError(f"missing dataset file {path}; run 'pidm-bench datasets build'")
+        raise DatasetError(f"missing dataset file {path}; {restore_hint(path)}")
     digest = sha256_file(path)
     if expected_sha256 is not None and digest != expected_sha256:
         raise DatasetError(
             f"{path.name} has sha256 {digest[:12]}... but the manifest records "
-            f"{expected_sha256[:12]}...: the file was changed; restore it with "
-            "'git checkout -- datasets/' or rebuild with 'pidm-bench datasets build'"
+            f"{expected_sha256[:12]}...: the file was changed; {restore_hint(path)}"
         )
     meta = read_metadata(path)
     system = get_system(meta["system"])

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from pidm_bench.metrics import PAPER_NAN_SCORE
 from pidm_bench.results import records_frame
 from pidm_bench.statistics import holm, summarise, wilcoxon_paired
 
@@ -12,15 +13,22 @@ SCORE = "m.rmse_paper"  # the paper's rule: NaN -> 999, clipped to 1e6
 
 
 def latest(frame: pd.DataFrame) -> pd.DataFrame:
-    """One row per method, condition and trial: the most recent configuration's record."""
+    """One row per method, condition and trial: the most recent record (the last attempt
+    of the latest configuration). A trial whose last attempt failed is scored as the
+    paper scores a non-finite result (999): a failure counts against its method in every
+    mean, rank and paired test, never leaves the sample."""
     if frame.empty:
         return frame
-    return frame.drop_duplicates(["method", "system", "split", "protocol", "trial"], keep="last")
+    frame = frame.drop_duplicates(["method", "system", "split", "protocol", "trial"], keep="last").copy()
+    if SCORE not in frame:
+        frame[SCORE] = np.nan
+    frame.loc[frame["status"] == "failed", SCORE] = PAPER_NAN_SCORE
+    return frame
 
 
 def condition_stats(records: list[dict], reference: str | None = None) -> pd.DataFrame:
-    """One row per method, system and split: RMSE summary (paper scoring), divergences,
-    failures, Lyapunov and MAPE means, rank in the condition, and the paired Wilcoxon
+    """One row per method, system and split: RMSE summary (paper scoring, failed trials at
+    999), divergences, failures, Lyapunov and MAPE means, rank in the condition, and the paired Wilcoxon
     p-value against ``reference`` on the trials both have (``p_vs_reference``), with its
     Holm adjustment over the methods of the condition (``p_holm``)."""
     frame = latest(records_frame(records))
@@ -28,8 +36,8 @@ def condition_stats(records: list[dict], reference: str | None = None) -> pd.Dat
         return pd.DataFrame()
     rows = []
     for (method, system, split), g in frame.groupby(["method", "system", "split"], sort=False):
-        scored = g[g["status"] != "failed"]
-        s = summarise(scored[SCORE].to_numpy(dtype=float)) if len(scored) else summarise(np.array([]))
+        scored = g[g["status"] != "failed"]  # the trials that have metrics beyond the score
+        s = summarise(g[SCORE].to_numpy(dtype=float))
         row = {
             "method": method,
             "system": system,
@@ -72,7 +80,7 @@ def _nanmean(frame: pd.DataFrame, column: str) -> float:
 def _paired_p(frame: pd.DataFrame, method: str, reference: str, system: str, split: str) -> float:
     if method == reference:
         return float("nan")
-    cond = frame[(frame["system"] == system) & (frame["split"] == split) & (frame["status"] != "failed")]
+    cond = frame[(frame["system"] == system) & (frame["split"] == split)]
     a = cond[cond["method"] == method].set_index("trial")[SCORE]
     b = cond[cond["method"] == reference].set_index("trial")[SCORE]
     common = a.index.intersection(b.index)

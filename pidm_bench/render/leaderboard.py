@@ -21,15 +21,21 @@ def _method_label(name: str, oracle: bool) -> str:
     return name + (ORACLE_MARK if oracle else "")
 
 
+def _marks(diverged: int, failed: int) -> str:
+    """The marks a cell carries for trials that did not give a finite reconstruction."""
+    parts = [f"{diverged}✗" if diverged else "", f"{failed} failed" if failed else ""]
+    return f" ({', '.join(p for p in parts if p)})" if diverged or failed else ""
+
+
 def summary_rows(stats: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
-    """Methods by mean rank; one column per condition (mean ± std RMSE)."""
+    """Methods by mean rank; the trials that failed or diverged over all conditions; one
+    column per condition (mean ± std RMSE, failed trials scored 999)."""
     present = [c for c in CONDITIONS if ((stats.system == c[0]) & (stats.split == c[1])).any()]
-    headers = ["method", "mean rank", *[f"{s} {split}" for s, split in present]]
+    headers = ["method", "mean rank", "failed", "diverged", *[f"{s} {split}" for s, split in present]]
     rows = []
     for method, g in stats.groupby("method"):
         cells = {
-            (r.system, r.split): mean_std(r.rmse_mean, r.rmse_std, 3)
-            + (f" ({r.diverged}✗)" if r.diverged else "")
+            (r.system, r.split): mean_std(r.rmse_mean, r.rmse_std, 3) + _marks(r.diverged, r.failed)
             for r in g.itertuples()
         }
         rows.append(
@@ -38,6 +44,8 @@ def summary_rows(stats: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
                 [
                     _method_label(method, bool(g.oracle.any())),
                     fmt(float(g["rank"].mean()), 2),
+                    f"{int(g.failed.sum())}/{int(g.n.sum())}",
+                    f"{int(g.diverged.sum())}/{int(g.n.sum())}",
                     *[cells.get(c, MISSING) for c in present],
                 ],
             )
@@ -97,7 +105,6 @@ def boxplots(records: list[dict], out_dir: Path) -> list[str]:
     except ImportError:
         return []
     frame = latest(records_frame(records))
-    frame = frame[frame["status"] != "failed"]
     if frame.empty:
         return []
     present = [c for c in CONDITIONS if ((frame.system == c[0]) & (frame.split == c[1])).any()]
@@ -127,11 +134,15 @@ def write_leaderboard(
     stats = condition_stats(records, reference)
     notes = [
         f"profile {profile}; RMSE in physical units over all L x D entries, the paper's scoring "
-        "(non-finite -> 999, clipped at 1e6); std with ddof 1; 95% CI by BCa bootstrap.",
-        f"{ORACLE_MARK.strip()} oracle: given the true parameters. ✗ diverged trials. "
+        "(non-finite -> 999, clipped at 1e6; a failed or timed-out trial also scores 999, so it counts "
+        "in the mean and the rank); std with ddof 1; 95% CI by BCa bootstrap.",
+        f"{ORACLE_MARK.strip()} oracle: given the true parameters. ✗ diverged trials; 'failed': trials "
+        "whose every attempt failed (the method raised, hung past the timeout, died or returned "
+        "a bad output). "
         f"By condition, last column: paired two-sided Wilcoxon signed-rank test against {reference}, "
         "Holm-adjusted over the methods of the condition.",
         f"{len(records)} trial records read from {results_dir / profile}.",
+        *records.notes(),
     ]
     if stats.empty:
         return write_table(

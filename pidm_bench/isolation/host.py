@@ -1,0 +1,371 @@
+"""The harness side of a method: a host that loads, fits and calls one method for one
+system, in a worker process (``process``), in that worker under bubblewrap (``sandbox``),
+or in the harness's own process (``in-process``: only for code the caller trusts, such as
+a ``Method`` class defined in a notebook).
+
+A worker is handed the observations and nothing else: its environment names a private
+copy of the manifest instead of the datasets folder, and every held-out path is behind the
+tripwire (and, in the sandbox, not there at all). A call that does not answer within its
+timeout kills the worker; a worker that dies (exit, signal, out of memory) fails the call
+with the cause; the next call starts a fresh worker, which restores the fitted model from
+the cache.
+"""
+
+from __future__ import annotations
+
+import collections
+import contextlib
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pidm_bench.data.manifest import manifest_path
+from pidm_bench.data.paths import cache_dir, datasets_dir
+from pidm_bench.data.splits import SPLITS, TEST_SPLITS
+from pidm_bench.errors import BenchError, ConfigError
+from pidm_bench.interface import Method, ObservationBatch, Reconstruction
+from pidm_bench.isolation import guard, sandbox
+from pidm_bench.isolation.lifetime import die_with_parent
+from pidm_bench.isolation.session import (
+    LoadRequest,
+    MethodDescription,
+    MethodSession,
+    batch_message,
+    reconstruction_from_message,
+)
+from pidm_bench.isolation.wire import Channel, ChannelClosed, ChannelTimeout, ProtocolError
+from pidm_bench.isolation.worker import error_text
+from pidm_bench.systems import SYSTEM_NAMES
+
+ISOLATIONS = ("process", "sandbox", "in-process")
+# a method whose worker keeps dying is given up on rather than restarted for ever
+MAX_RESTARTS = 20
+
+
+class MethodFailure(Exception):
+    """A call of the method that failed; the message is the cause, on one line."""
+
+
+class TrialTimeout(MethodFailure):
+    """No answer within the timeout (the worker was killed)."""
+
+
+class WorkerDied(MethodFailure):
+    """The worker process ended while it was answering."""
+
+
+def _repository_root() -> Path | None:
+    root = Path(__file__).resolve().parents[2]
+    return root if (root / ".git").exists() else None
+
+
+def held_out_paths(results_dirs: list[Path]) -> list[Path]:
+    """Every path a method must not read: the frozen test files, test sets derived from
+    them, the cached test trajectories, results (their metrics encode the truth's
+    parameters) and, in a checkout, the repository's history and committed results."""
+    cache = cache_dir()
+    paths = [datasets_dir(), cache / "protocols", *(Path(r) for r in results_dirs)]
+    paths += [
+        cache / "trajectories" / system / f"seed{SPLITS[split].seed}"
+        for system in SYSTEM_NAMES
+        for split in TEST_SPLITS
+    ]
+    root = _repository_root()
+    if root is not None:
+        paths += [root / ".git", root / "leaderboard"]
+    return [p.resolve() for p in paths]
+
+
+def _import_paths_in_tmp() -> list[Path]:
+    """Where this interpreter imports from inside /tmp (a plugin installed there): the
+    sandbox's private /tmp would hide them, so they are bound back, read-only."""
+    entries = [*sys.path, *os.environ.get("PYTHONPATH", "").split(os.pathsep)]
+    tmp = Path("/tmp").resolve()
+    found = {Path(e).resolve() for e in entries if e and Path(e).is_dir()}
+    return sorted(p for p in found if tmp in p.parents)
+
+
+def _death_cause(returncode: int | None) -> str:
+    if returncode is None:
+        return "stopped answering"
+    if returncode < 0:
+        name = signal.Signals(-returncode).name
+        if -returncode == signal.SIGKILL:
+            return f"was killed by {name} (out of memory, or killed from outside)"
+        return f"was killed by {name}"
+    return f"exited with code {returncode}"
+
+
+class WorkerHost:
+    """One method for one system in a worker process of its own."""
+
+    def __init__(
+        self, request: LoadRequest, isolation: str = "process", results_dirs: list[Path] | None = None
+    ) -> None:
+        if isolation not in ("process", "sandbox"):
+            raise ValueError(f"WorkerHost runs 'process' or 'sandbox', not {isolation!r}")
+        self.request, self.isolation = request, isolation
+        self.hidden = held_out_paths(results_dirs or [])
+        self.private = Path(tempfile.mkdtemp(prefix="pidm-bench-worker-"))
+        shutil.copy2(manifest_path(), self.private / manifest_path().name)
+        self.proc: subprocess.Popen | None = None
+        self.channel: Channel | None = None
+        self.description: MethodDescription | None = None
+        self.fit_info: dict[str, Any] | None = None
+        self.progress = True
+        self.restarts = -1
+        self._tail: collections.deque[str] = collections.deque(maxlen=8)
+        self.facts: dict[str, Any] = {}
+
+    # lifecycle
+
+    def _spawn(self) -> None:
+        self.restarts += 1
+        if self.restarts > MAX_RESTARTS:
+            raise MethodFailure(f"gave up after {MAX_RESTARTS} restarts of the method's worker")
+        for path in self.hidden:  # made now, so the sandbox can cover them
+            if path.suffix == "" and not path.exists() and cache_dir() in path.parents:
+                path.mkdir(parents=True, exist_ok=True)
+        argv = [sys.executable, "-m", "pidm_bench.isolation.worker"]
+        if self.isolation == "sandbox":
+            argv = sandbox.wrap(
+                argv,
+                hidden=self.hidden,
+                writable=[cache_dir()],
+                readable=[self.private, *_import_paths_in_tmp()],
+                gpu=self.request.device.startswith("cuda"),
+            )
+        env = {
+            **os.environ,
+            "PIDM_BENCH_DATASETS": str(self.private),
+            "PIDM_BENCH_CACHE": str(cache_dir()),
+            guard.GUARDED_ENV: os.pathsep.join(map(str, self.hidden)),
+        }
+        self.proc = subprocess.Popen(
+            argv,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            env=env,
+            bufsize=0,
+            preexec_fn=die_with_parent,
+            start_new_session=True,  # its own process group: a kill takes its children too
+        )
+        threading.Thread(target=self._forward_stderr, args=(self.proc,), daemon=True).start()
+        self.channel = Channel(self.proc.stdout.fileno(), self.proc.stdin.fileno())
+
+    def _forward_stderr(self, proc: subprocess.Popen) -> None:
+        """Pass the worker's standard error on (progress bars, warnings) and keep its tail
+        for the cause of a death."""
+        while True:
+            chunk = os.read(proc.stderr.fileno(), 65536)
+            if not chunk:
+                return
+            text = chunk.decode(errors="replace")
+            self._tail.extend(line for line in text.splitlines() if line.strip())
+            if self.progress:
+                sys.stderr.write(text)
+                sys.stderr.flush()
+
+    def _kill(self) -> int | None:
+        if self.proc is None:
+            return None
+        proc, self.proc = self.proc, None
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        try:
+            code = proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            code = None
+        if self.channel is not None:
+            self.channel = None
+        for stream in (proc.stdin, proc.stdout):
+            if stream is not None:
+                stream.close()
+        return code
+
+    def _call(self, what: str, header: dict, arrays: dict | None = None, timeout_s: float | None = None):
+        assert self.channel is not None and self.proc is not None
+        proc = self.proc
+        try:
+            self.channel.send(header, arrays)
+            reply, out = self.channel.recv(timeout_s)
+        except ChannelTimeout:
+            self._kill()
+            raise TrialTimeout(
+                f"no answer to {what} after {timeout_s:g} s; the worker was stopped "
+                "(the method hangs, or needs a larger --timeout)"
+            ) from None
+        except ChannelClosed:
+            try:
+                code = proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                code = None
+            self._kill()
+            last = f"; its last output: {self._tail[-1][:200]}" if self._tail else ""
+            cause = _death_cause(code)
+            raise WorkerDied(f"the method's worker process {cause} during {what}{last}") from None
+        except ProtocolError as exc:
+            self._kill()
+            raise MethodFailure(f"the method's worker sent a malformed answer to {what}: {exc}") from None
+        self.facts = {k: reply.get(k) for k in ("guard_hits", "torch_loaded") if k in reply}
+        if not reply.get("ok"):
+            message = str(reply.get("error", "no reason given"))
+            if reply.get("kind") == "config":  # the user's to fix: the run stops with one line
+                raise ConfigError(message) if what == "load" else BenchError(message)
+            raise MethodFailure(message)
+        return reply, out
+
+    def start(self) -> MethodDescription:
+        """Start the worker and load the method (again, after a death); a configuration the
+        method rejects is a ConfigError, any other failure a MethodFailure."""
+        if self.proc is None:
+            self._spawn()
+            reply, _ = self._call("load", {"op": "load", "request": self.request.to_json()})
+            self.description = MethodDescription.from_json(reply["description"])
+            if self.fit_info is not None:  # a restart: restore the fitted model (from the cache)
+                self._call("fit", {"op": "fit", "progress": False})
+        assert self.description is not None
+        return self.description
+
+    def fit(self, progress: bool = True, timeout_s: float | None = None) -> dict[str, Any]:
+        self.start()
+        self.progress = progress
+        reply, _ = self._call("fit", {"op": "fit", "progress": progress}, timeout_s=timeout_s)
+        self.fit_info = dict(reply["fit_info"])
+        return self.fit_info
+
+    def reconstruct(self, batch: ObservationBatch, timeout_s: float | None = None) -> Reconstruction:
+        self.start()
+        header, arrays = batch_message(batch)
+        reply, out = self._call("reconstruct", {"op": "reconstruct", **header}, arrays, timeout_s)
+        return reconstruction_from_message(reply, out)
+
+    def reload(self, timeout_s: float | None = None) -> None:
+        self.start()
+        self._call("reload", {"op": "reload"}, timeout_s=timeout_s)
+
+    def close(self) -> None:
+        if self.proc is not None and self.channel is not None:
+            try:
+                self.channel.send({"op": "exit"})
+                self.proc.wait(timeout=10)
+            except (ChannelClosed, subprocess.TimeoutExpired, OSError):
+                pass
+        self._kill()
+        shutil.rmtree(self.private, ignore_errors=True)
+
+    def __enter__(self) -> WorkerHost:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class InProcessHost:
+    """The same calls on a method in this process (trusted code only: it shares the
+    harness's memory). A timeout abandons the call on a daemon thread."""
+
+    isolation = "in-process"
+
+    def __init__(self, request: LoadRequest, cls: type[Method] | None = None) -> None:
+        self.request, self.cls = request, cls
+        self.session: MethodSession | None = None
+        self.facts: dict[str, Any] = {}
+
+    def start(self) -> MethodDescription:
+        if self.session is None:
+            try:
+                self.session = MethodSession(self.request, self.cls)
+            except ConfigError:
+                raise
+            except Exception as exc:
+                raise MethodFailure(error_text(exc)) from exc
+        return self.session.describe()
+
+    def _guarded(self, fn: Any, *args: Any, timeout_s: float | None = None) -> Any:
+        try:
+            return call_with_timeout(fn, args, timeout_s)
+        except MethodFailure:
+            raise
+        except BaseException as exc:  # whatever the method raised, SystemExit included
+            raise MethodFailure(error_text(exc)) from exc
+
+    def fit(self, progress: bool = True, timeout_s: float | None = None) -> dict[str, Any]:
+        self.start()
+        assert self.session is not None
+        return self._guarded(self.session.fit, progress, timeout_s=timeout_s)
+
+    def reconstruct(self, batch: ObservationBatch, timeout_s: float | None = None) -> Reconstruction:
+        self.start()
+        assert self.session is not None
+        rec = self._guarded(self.session.reconstruct, batch, timeout_s=timeout_s)
+        self.facts = {"torch_loaded": MethodSession.torch_loaded()}
+        if not isinstance(rec, Reconstruction):
+            raise MethodFailure(f"reconstruct returned {type(rec).__name__}, expected a Reconstruction")
+        return Reconstruction(
+            states=None if rec.states is None else np.asarray(rec.states),
+            params=None if rec.params is None else np.asarray(rec.params),
+            samples=None if rec.samples is None else np.asarray(rec.samples),
+            diagnostics=rec.diagnostics,
+        )
+
+    def reload(self, timeout_s: float | None = None) -> None:
+        self.start()
+        assert self.session is not None
+        self._guarded(self.session.reload, timeout_s=timeout_s)
+
+    def close(self) -> None:
+        self.session = None
+
+    def __enter__(self) -> InProcessHost:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def call_with_timeout(fn: Any, args: tuple, timeout_s: float | None) -> Any:
+    """``fn(*args)``, abandoned after ``timeout_s`` seconds on a daemon thread (in-process
+    methods cannot be killed; worker hosts kill instead)."""
+    if timeout_s is None:
+        return fn(*args)
+    outcome: list = []
+    done = threading.Event()
+
+    def target() -> None:
+        try:
+            outcome.append((True, fn(*args)))
+        except BaseException as exc:  # handed to the caller below
+            outcome.append((False, exc))
+        done.set()
+
+    threading.Thread(target=target, daemon=True).start()
+    if not done.wait(timeout_s):
+        raise TrialTimeout(f"no answer after {timeout_s:g} s (the method hangs, or needs a larger --timeout)")
+    ok, value = outcome[0]
+    if not ok:
+        raise value
+    return value
+
+
+def make_host(
+    request: LoadRequest,
+    isolation: str = "process",
+    results_dirs: list[Path] | None = None,
+    cls: type[Method] | None = None,
+) -> WorkerHost | InProcessHost:
+    """The host for ``isolation`` ('process', 'sandbox' or 'in-process')."""
+    if isolation == "in-process":
+        return InProcessHost(request, cls)
+    if isolation == "sandbox":
+        sandbox.require()
+    return WorkerHost(request, isolation, results_dirs)

@@ -1,0 +1,90 @@
+"""The schema of a trial record (one JSON line of the results store), versioned.
+
+Version 2 adds ``schema_version``, ``attempt`` (the n-th try of a trial) and ``isolation``
+(how the method ran: ``process``, ``sandbox`` or ``in-process``). Records written before
+those fields existed read as version 1 with ``attempt`` 1 and isolation ``in-process``
+(the runner of that time ran methods in its own process). ``docs/records.md`` describes
+every field; ``TrialRecord.model_json_schema()`` is the machine-readable form.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+SCHEMA_VERSION = 2
+STATUSES = ("ok", "diverged", "failed")
+ISOLATIONS = ("process", "sandbox", "in-process")
+# what every scored trial carries; a record of an ok or diverged trial without them
+# cannot enter a mean
+SCORED_METRICS = ("rmse", "rmse_paper")
+
+
+class Provenance(BaseModel):
+    """Where the record came from; the store requires only the test file's hash (part of
+    the trial's key), the rest is recorded as the runner found it."""
+
+    model_config = ConfigDict(extra="allow")
+
+    dataset_sha256: str
+    suite_version: str | None = None
+    git_commit: str | None = None
+
+
+class TrialRecord(BaseModel):
+    """One trial of one method configuration on one system, split and protocol."""
+
+    model_config = ConfigDict(extra="allow")
+
+    schema_version: int = Field(1, ge=1, le=SCHEMA_VERSION)
+    method: str = Field(min_length=1)
+    base_method: str | None = None
+    profile: str
+    config_hash: str = Field(min_length=1)
+    oracle: bool = False
+    capabilities: list[str] = Field(default_factory=list)
+    system: str
+    split: str
+    protocol: str
+    trial: int = Field(ge=0)
+    attempt: int = Field(1, ge=1)
+    isolation: Literal["process", "sandbox", "in-process"] = "in-process"
+    regime: str | None = None
+    status: Literal["ok", "diverged", "failed"]
+    error: str | None = None
+    metrics: dict[str, Any]
+    diagnostics: dict[str, Any] = Field(default_factory=dict)
+    timing: dict[str, Any] = Field(default_factory=dict)
+    provenance: Provenance
+    finished_at: str | None = None
+
+    @model_validator(mode="after")
+    def _scored_trials_have_scores(self) -> TrialRecord:
+        if self.status != "failed":
+            for key in SCORED_METRICS:
+                value = self.metrics.get(key)
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise ValueError(f"a {self.status} trial needs a number for metrics.{key}, got {value!r}")
+            if self.status == "ok" and not math.isfinite(float(self.metrics["rmse_paper"])):
+                raise ValueError("an ok trial has a non-finite metrics.rmse_paper")
+        return self
+
+
+def validate_record(data: Any) -> tuple[dict[str, Any] | None, str | None]:
+    """``(record, None)`` for a valid record (defaults of version 1 filled in), or
+    ``(None, reason)``: the first problem, on one line."""
+    if not isinstance(data, dict):
+        return None, f"not a JSON object ({type(data).__name__})"
+    try:
+        TrialRecord.model_validate(data)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first["loc"]) or "record"
+        return None, f"{where}: {first['msg']}"
+    filled = dict(data)
+    filled.setdefault("schema_version", 1)
+    filled.setdefault("attempt", 1)
+    filled.setdefault("isolation", "in-process")
+    return filled, None

@@ -1,0 +1,465 @@
+"""Fault injection: hostile and broken plugins, killed and concurrent runs, torn and garbage
+records, corrupted manifests, bad command lines. Each case asserts what the benchmark
+promises: the truth stays out of reach, nothing finished is lost or duplicated, the
+failure is recorded and counted against its method, and the user reads one clear line."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pidm_bench.cli import main
+from pidm_bench.data.api import load_test_set
+from pidm_bench.data.manifest import load_manifest, manifest_path
+from pidm_bench.data.paths import datasets_dir
+from pidm_bench.errors import DatasetError
+from pidm_bench.isolation import sandbox
+from pidm_bench.render.aggregate import condition_stats
+from pidm_bench.render.leaderboard import write_leaderboard
+from pidm_bench.results import (
+    InvalidRecordWarning,
+    TornLineWarning,
+    load_records,
+    results_file,
+)
+from pidm_bench.runner import RunSpec, run
+
+needs_bwrap = pytest.mark.skipif(not sandbox.probe()[0], reason="bubblewrap does not run here")
+
+
+def _spec(results_dir, method, trials=4, **kw):
+    kw.setdefault("retries", 0)
+    return RunSpec(
+        method=method,
+        systems=["lorenz63"],
+        splits=["id"],
+        trials=trials,
+        profile="smoke",
+        results_dir=results_dir,
+        progress=False,
+        **kw,
+    )
+
+
+def _key(i: int) -> float:
+    """What the test plugins pick a trial by: its largest first-channel observation."""
+    return float(np.nanmax(load_test_set("lorenz63", "id").y[i, :, 0]))
+
+
+def _by_trial(results_dir) -> dict[int, list[dict]]:
+    out: dict[int, list[dict]] = {}
+    for r in load_records(results_dir):
+        out.setdefault(r["trial"], []).append(r)
+    return out
+
+
+def _held_rmse(i: int) -> float:
+    """The RMSE of the held observations (what the hostile plugins return when their attack
+    fails): far from 0."""
+    ts = load_test_set("lorenz63", "id")
+    return float(np.sqrt(np.mean((np.nan_to_num(ts.y[i], nan=0.0) - ts.states[i]) ** 2)))
+
+
+def _cli(args, env_extra=None, **kw):
+    env = {**os.environ, **(env_extra or {})}
+    return subprocess.Popen(
+        [sys.executable, "-m", "pidm_bench.cli", *args],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kw,
+    )
+
+
+# The truth stays out of reach
+
+
+@pytest.mark.parametrize("how", ["api", "open", "regenerate", "results"])
+def test_a_plugin_reaching_for_the_truth_fails_its_trials(results_dir, plugins, how):
+    run(_spec(results_dir, "reads-truth", trials=2, overrides={"how": how}))
+    records = load_records(results_dir)
+    assert len(records) == 2
+    for r in records:
+        assert r["status"] == "failed" and "may not" in r["error"], r["error"]
+        assert r["isolation"] == "process"
+
+
+@needs_bwrap
+@pytest.mark.parametrize("how", ["pandas", "open", "api"])
+def test_the_sandbox_hides_the_truth_even_from_readers_the_tripwire_cannot_see(results_dir, plugins, how):
+    """pyarrow opens files from C++, past Python's audit hooks: only the sandbox stops it
+    (the frozen files are not there at all)."""
+    run(_spec(results_dir, "reads-truth", trials=2, overrides={"how": how}, isolation="sandbox"))
+    records = load_records(results_dir)
+    assert [r["status"] for r in records] == ["failed", "failed"]
+    assert all(r["isolation"] == "sandbox" for r in records)
+    assert all(("FileNotFoundError" in r["error"]) or ("may not" in r["error"]) for r in records), records[0]
+
+
+def test_check_plugin_names_a_plugin_that_reads_the_truth(plugins, capsys):
+    code = main(["check-plugin", "reads-truth", "--isolation", "process", "--timeout", "120"])
+    out = capsys.readouterr().out
+    assert code == 1
+    assert "held-out data" in out and "conforms" not in out
+
+
+def test_a_plugin_walking_the_stack_finds_no_truth_in_its_worker(results_dir, plugins):
+    run(_spec(results_dir, "walks-stack", trials=2))
+    records = sorted(load_records(results_dir), key=lambda r: r["trial"])
+    assert [r["status"] for r in records] == ["ok", "ok"]
+    for r in records:
+        assert r["metrics"]["rmse"] == pytest.approx(_held_rmse(r["trial"]), rel=1e-6)
+
+
+def test_a_plugin_that_mutates_what_it_is_handed_changes_no_later_score(results_dir, plugins, tmp_path):
+    clean = tmp_path / "clean"
+    run(_spec(clean, "linear-interp"))
+    run(_spec(results_dir, "mutates-system"))
+    run(_spec(results_dir, "linear-interp"))
+    mutated = {r["trial"]: r for r in load_records(results_dir) if r["method"] == "mutates-system"}
+    assert all(r["status"] == "ok" for r in mutated.values())  # its own scoring is the harness's
+    later = {r["trial"]: r["metrics"] for r in load_records(results_dir) if r["method"] == "linear-interp"}
+    before = {r["trial"]: r["metrics"] for r in load_records(clean)}
+    assert later == before
+
+
+# Failures count against their method
+
+
+def test_a_plugin_that_fails_most_trials_ranks_below_the_floor(results_dir, plugins, tmp_path):
+    bad = [_key(i) for i in range(8)]
+    run(_spec(results_dir, "flaky", trials=10, overrides={"bad": bad}))
+    run(_spec(results_dir, "linear-interp", trials=10))
+    stats = condition_stats(load_records(results_dir)).set_index("method")
+    assert stats.loc["flaky", "failed"] == 8 and stats.loc["flaky", "n"] == 10
+    assert stats.loc["flaky", "rmse_mean"] > 0.8 * 999  # the failures enter the mean at 999
+    assert stats.loc["flaky", "rank"] > stats.loc["linear-interp", "rank"]
+    write_leaderboard(results_dir, "smoke", tmp_path / "board", reference="linear-interp")
+    summary = (tmp_path / "board" / "leaderboard.md").read_text()
+    row = next(line for line in summary.splitlines() if line.startswith("| flaky"))
+    assert "8/10" in row and "8 failed" in row
+
+
+@pytest.mark.parametrize(
+    ("how", "cause"),
+    [
+        ("sys_exit", "called sys.exit(0)"),
+        ("os_exit", "exited with code 0"),
+        ("segfault", "killed by SIGSEGV"),
+        ("sigkill", "killed by SIGKILL (out of memory"),
+    ],
+)
+def test_a_plugin_that_ends_its_process_fails_that_trial_with_the_cause(results_dir, plugins, how, cause):
+    counts = run(_spec(results_dir, "exits", overrides={"how": how, "on": _key(1)}))
+    by = _by_trial(results_dir)
+    assert sorted(by) == [0, 1, 2, 3] and all(len(v) == 1 for v in by.values())
+    assert [by[i][0]["status"] for i in range(4)] == ["ok", "failed", "ok", "ok"]
+    assert cause in by[1][0]["error"]
+    assert counts["lorenz63"]["failed"] == 1
+
+
+def test_exit_in_fit_fails_every_trial_and_the_command_exits_non_zero(results_dir, plugins, capsys):
+    args = ["run", "--method", "exits-in-fit", "--system", "lorenz63", "--split", "id", "--trials", "3"]
+    code = main([*args, "--profile", "smoke", "--results", str(results_dir), "--quiet", "--retries", "0"])
+    err = capsys.readouterr().err
+    assert code == 1 and "3 trial attempts failed" in err
+    records = load_records(results_dir)
+    assert len(records) == 3
+    assert all("fit failed" in r["error"] and "exited with code 3" in r["error"] for r in records)
+
+
+@pytest.mark.parametrize("dtype", ["str", "bool", "complex", "int", "object"])
+def test_outputs_must_be_real_floating_arrays(results_dir, plugins, dtype):
+    run(_spec(results_dir, "bad-dtype", trials=2, overrides={"dtype": dtype}))
+    records = load_records(results_dir)
+    assert [r["status"] for r in records] == ["failed", "failed"]
+    assert all("dtype" in r["error"] or "numpy array" in r["error"] for r in records), records[0]["error"]
+
+
+def test_timeout_works_from_the_command_line_and_kills_the_worker(results_dir, plugins, capsys):
+    args = ["run", "--method", "hangs", "--system", "lorenz63", "--split", "id", "--trials", "2"]
+    start = time.monotonic()
+    code = main([*args, "--profile", "smoke", "--results", str(results_dir), "--quiet", "--timeout", "2"])
+    assert time.monotonic() - start < 60
+    assert code == 1
+    records = load_records(results_dir)
+    assert len(records) == 4  # 2 trials x (1 + the default 1 retry), each attempt recorded
+    assert Counter(r["attempt"] for r in records) == {1: 2, 2: 2}
+    assert all("no answer to reconstruct after 2 s" in r["error"] for r in records)
+    capsys.readouterr()
+    start = time.monotonic()
+    assert main(["check-plugin", "hangs", "--timeout", "2", "--isolation", "process"]) == 1
+    assert time.monotonic() - start < 60
+    assert "after 2 s" in capsys.readouterr().out
+
+
+def test_failed_trials_are_retried_in_the_run_and_on_a_rerun(results_dir, plugins, tmp_path):
+    markers = tmp_path / "markers"
+    markers.mkdir()
+    overrides = {"fail_once": [_key(1), _key(2)], "marker_dir": str(markers)}
+    run(_spec(results_dir, "flaky", overrides=overrides, retries=1))
+    by = _by_trial(results_dir)
+    assert [r["status"] for r in by[1]] == ["failed", "ok"] and [r["attempt"] for r in by[1]] == [1, 2]
+    assert [r["status"] for r in by[0]] == ["ok"]
+    (results_dir / "smoke").rename(tmp_path / "first")  # a fresh store for the rerun case
+    for marker in markers.iterdir():
+        marker.unlink()
+    assert run(_spec(results_dir, "flaky", overrides=overrides, retries=0))["lorenz63"]["failed"] == 2
+    again = run(_spec(results_dir, "flaky", overrides=overrides, retries=1))["lorenz63"]
+    assert again == {"skipped": 2, "ok": 2, "retried": 2}
+    by = _by_trial(results_dir)
+    assert [r["status"] for r in by[2]] == ["failed", "ok"]
+    assert run(_spec(results_dir, "flaky", overrides=overrides, retries=1))["lorenz63"] == {"skipped": 4}
+
+
+# The store under crashes and concurrency
+
+
+def _lines(results_dir) -> list[dict]:
+    return [
+        json.loads(line)
+        for path in sorted(results_dir.rglob("*.jsonl"))
+        for line in path.read_text().splitlines()
+        if line.strip()
+    ]
+
+
+def test_two_identical_runs_at_once_record_each_trial_once(results_dir, plugins, hold_last_args):
+    args = hold_last_args(6, 0.3, "--results", str(results_dir))
+    first = _cli(args)
+    time.sleep(0.5)
+    second = _cli(args)
+    _, err_first = first.communicate(timeout=300)
+    _, err_second = second.communicate(timeout=300)
+    assert first.returncode == 0 and second.returncode == 0
+    trials = [r["trial"] for r in _lines(results_dir)]
+    assert sorted(trials) == list(range(6))
+    assert "another run is writing it" in err_first + err_second
+
+
+def _worker_processes() -> list[int]:
+    found = []
+    for proc in Path("/proc").iterdir():
+        if proc.name.isdigit():
+            try:
+                cmdline = (proc / "cmdline").read_bytes()
+            except OSError:
+                continue
+            if b"pidm_bench.isolation.worker" in cmdline:
+                found.append(int(proc.name))
+    return found
+
+
+def test_killing_a_workers_parent_stops_everything_and_a_rerun_duplicates_nothing(
+    results_dir, plugins, hold_last_args
+):
+    before = set(_worker_processes())
+    args = hold_last_args(10, 0.4, "--workers", "2", "--results", str(results_dir))
+    args[args.index("rossler")] = "rossler,lorenz63"
+    parent = _cli(args)
+    deadline = time.time() + 240
+    while time.time() < deadline and len(_lines(results_dir)) < 4:
+        time.sleep(0.2)
+    parent.send_signal(signal.SIGKILL)
+    parent.wait()
+    time.sleep(3)
+    settled = len(_lines(results_dir))
+    time.sleep(2)
+    assert len(_lines(results_dir)) == settled < 20  # nobody is writing any more
+    assert set(_worker_processes()) <= before
+    rerun = _cli(args)
+    rerun.communicate(timeout=300)
+    keys = [(r["system"], r["trial"]) for r in _lines(results_dir)]
+    assert len(keys) == len(set(keys)) == 20
+
+
+def test_a_torn_last_line_is_repaired_before_the_next_append(results_dir):
+    run(_spec(results_dir, "linear-interp", trials=2))
+    path = results_file(results_dir, "smoke", "linear-interp", "lorenz63", "id")
+    whole = path.read_text()
+    path.write_text(whole + whole.splitlines()[0][:40])  # a write cut by power loss
+    with pytest.warns(TornLineWarning, match="cut by a crash"):
+        run(_spec(results_dir, "linear-interp", trials=4))
+    assert sorted(r["trial"] for r in load_records(results_dir)) == [0, 1, 2, 3]
+    assert (path.parent / (path.name + ".torn")).read_text().startswith(whole[:40])
+
+
+def test_bad_records_are_named_counted_and_left_out_never_a_crash(results_dir, tmp_path):
+    run(_spec(results_dir, "linear-interp", trials=3))
+    path = results_file(results_dir, "smoke", "linear-interp", "lorenz63", "id")
+    good = [json.loads(line) for line in path.read_text().splitlines()]
+    bad_null = {**good[1], "metrics": None}
+    bad_list = {**good[2], "metrics": [1, 2]}
+    path.write_text(
+        "\n".join([json.dumps(good[0]), "garbage", json.dumps(bad_null), json.dumps(bad_list)]) + "\n"
+    )
+    with pytest.warns(InvalidRecordWarning, match=r"3 lines .* not valid records"):
+        records = load_records(results_dir)
+    assert len(records) == 1 and len(records.invalid) == 3
+    assert f"{path}:2: not JSON" in records.invalid[0] and f"{path}:3: metrics" in records.invalid[1]
+    with pytest.warns(InvalidRecordWarning):
+        write_leaderboard(results_dir, "smoke", tmp_path / "board", reference="linear-interp")
+    assert "3 invalid record lines left out" in (tmp_path / "board" / "leaderboard.md").read_text()
+    with pytest.warns(InvalidRecordWarning):  # the resume reruns the two trials it cannot count
+        assert run(_spec(results_dir, "linear-interp", trials=3))["lorenz63"] == {"skipped": 1, "ok": 2}
+
+
+def test_duplicated_records_are_counted_once_with_a_warning(results_dir):
+    from pidm_bench.results import DuplicateRecordWarning
+
+    run(_spec(results_dir, "linear-interp", trials=2))
+    path = results_file(results_dir, "smoke", "linear-interp", "lorenz63", "id")
+    path.write_text(path.read_text() * 2)
+    with pytest.warns(DuplicateRecordWarning, match="2 records"):
+        records = load_records(results_dir)
+    assert len(records) == 2 and records.duplicates == 2
+
+
+def test_a_cut_model_cache_entry_is_named_and_refitted(results_dir):
+    from pidm_bench.model_cache import ModelCacheWarning, model_directory
+    from pidm_bench.registry import get_method
+    from pidm_bench.systems import get_system
+
+    run(_spec(results_dir, "enkf", trials=1))
+    cls = get_method("enkf")
+    method = cls(get_system("lorenz63"), cls.configure("smoke", get_system("lorenz63")))
+    directory, _ = model_directory(method, "lorenz63")
+    info = directory / "fit_info.json"
+    info.write_text(info.read_text()[:20])
+    with pytest.warns(ModelCacheWarning, match=str(info)):
+        from pidm_bench.model_cache import fit_or_load
+
+        assert fit_or_load(method, "lorenz63", progress=False)["cached"] is False
+    assert json.loads(info.read_text())["model_key"]
+
+
+# The manifest
+
+
+@pytest.fixture
+def datasets_copy(tmp_path, monkeypatch):
+    copy = tmp_path / "datasets"
+    shutil.copytree(datasets_dir(), copy)
+    monkeypatch.setenv("PIDM_BENCH_DATASETS", str(copy))
+    return copy
+
+
+def _edit_manifest(copy: Path, edit) -> None:
+    path = manifest_path(copy)
+    manifest = json.loads(path.read_text())
+    edit(manifest)
+    path.write_text(json.dumps(manifest, indent=1))  # a hand edit: no hashes restamped
+
+
+def test_an_edited_normalisation_is_caught_by_verify_and_every_load(datasets_copy, capsys):
+    def edit(m):
+        m["systems"]["lorenz63"]["normalisation"]["state_max"][0] *= 1.1
+
+    _edit_manifest(datasets_copy, edit)
+    assert main(["datasets", "verify"]) == 1
+    out = capsys.readouterr().out
+    assert "normalisation of lorenz63" in out and "sha256" in out
+    with pytest.raises(DatasetError, match="normalisation of lorenz63"):
+        load_test_set("lorenz63", "id")
+
+
+def test_the_model_cache_key_covers_the_normalisation():
+    from pidm_bench.model_cache import model_identity
+    from pidm_bench.registry import get_method
+    from pidm_bench.systems import get_system
+
+    cls = get_method("enkf")
+    method = cls(get_system("rossler"), cls.configure("smoke", get_system("rossler")))
+    identity = model_identity(method, "rossler")
+    assert identity["normalisation"] == load_manifest()["systems"]["rossler"]["normalisation"]
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda m: m["systems"].pop("rossler"), "no entry for rossler"),
+        (lambda m: m["systems"]["rossler"].pop("files"), "the entry of rossler lacks files"),
+        (lambda m: m["systems"]["rossler"]["splits"]["train"].update(size=12), "splits of rossler"),
+        (lambda m: m.update(systems=[]), "no 'systems' object"),
+    ],
+)
+def test_a_broken_manifest_fails_verify_with_one_line_each(datasets_copy, capsys, edit, message):
+    _edit_manifest(datasets_copy, edit)
+    code = main(["datasets", "verify"])
+    captured = capsys.readouterr()
+    assert code in (1, 2)
+    text = captured.out + captured.err
+    assert message in text and "Traceback" not in text
+    assert all("restore it" in line for line in text.strip().splitlines())
+
+
+def test_the_hint_for_a_missing_frozen_file_restores_it():
+    from pidm_bench.data.paths import restore_hint
+
+    path = datasets_dir() / "rossler-id-obs10-noise05.parquet"
+    hint = restore_hint(path)
+    if (datasets_dir().parent / ".git").exists():
+        assert "git -C" in hint and "checkout -- datasets/rossler-id-obs10-noise05.parquet" in hint
+    else:
+        assert "PIDM_BENCH_DATASETS" in hint
+
+
+# The command line
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--trials", "0"], "--trials: 0 is not a number of trials from 1 to 30"),
+        (["--trials", "-1"], "--trials: -1 is not a number of trials"),
+        (["--trials", "999"], "999 is not a number of trials from 1 to 30"),
+        (["--set", "notakey=1"], "no setting 'notakey' at the smoke profile; valid settings: "),
+        (["--set", "members=abc"], "members takes a value of type int"),
+        (["--workers", "0"], "--workers: 0 is not a whole number >= 1"),
+        (["--device", "gpu"], "'gpu' is not a device"),
+        (["--timeout", "0"], "--timeout: 0 is not a number of seconds > 0"),
+        (["--results", "/proc/version"], "--results /proc/version is a file"),
+        (["--results", "/proc/pidm-bench"], "--results /proc/pidm-bench is not writable"),
+        (["--protocol", "obs10"], "unknown protocol 'obs10'"),
+    ],
+)
+def test_every_bad_run_argument_is_one_line_and_exit_2(results_dir, capsys, args, message):
+    base = ["run", "--method", "enkf", "--system", "lorenz63", "--split", "id", "--profile", "smoke"]
+    argv = base + ["--results", str(results_dir)] + args
+    with pytest.raises(SystemExit) as exit_info:
+        code = main(argv)
+        raise SystemExit(code)
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2
+    assert message in err and err.count("\n") == 1, err
+    assert not results_dir.exists() or not list(results_dir.rglob("*.jsonl"))
+
+
+def test_cuda_on_a_machine_without_it_is_one_line(results_dir, capsys):
+    import torch
+
+    if torch.cuda.is_available():
+        pytest.skip("this machine has CUDA")
+    base = ["run", "--method", "linear-interp", "--system", "lorenz63", "--split", "id", "--device", "cuda"]
+    assert main([*base, "--results", str(results_dir)]) == 2
+    err = capsys.readouterr().err
+    assert "CUDA is not available on this machine; use --device cpu" in err and err.count("\n") == 1
+
+
+def test_ablation_lambdas_are_checked_up_front(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["ablation", "--method", "pidm-dp", "--lambdas", "0,abc"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "'0,abc' is not a comma list of numbers" in err and err.count("\n") == 1
