@@ -1,4 +1,4 @@
-"""Science checks of PIDM-DP (methods/pidm_dp) on the smoke profile.
+"""Science checks of PIDM-DP (pidm_bench/methods/pidm_dp) on the smoke profile.
 
 The data are the first training/validation trajectories of Lorenz-63, regenerated from
 their seeds (so no dataset build is needed), normalised by their own min/max; the
@@ -11,13 +11,6 @@ import numpy as np
 import pytest
 import torch
 
-from methods.common.torch_utils import torch_generator
-from methods.pidm_dp.config import PAPER_CODE, TRAINING_KEYS, sampler_settings
-from methods.pidm_dp.diffusion import Schedule, ddpm_step, predict_x0, strided_step, strided_steps
-from methods.pidm_dp.guidance import GuidanceLoss, physics_residual, safe_gradient
-from methods.pidm_dp.method import PIDMDP, DDPMPrior, PureAI
-from methods.pidm_dp.sampler import GuidedSampler, SamplerSettings
-from methods.pidm_dp.unet import UNet1D, count_parameters
 from pidm_bench.batching import method_seed
 from pidm_bench.data.api import TrainingSet
 from pidm_bench.data.cache import trajectories
@@ -26,6 +19,13 @@ from pidm_bench.data.normalisation import Normalisation
 from pidm_bench.data.protocols import get_protocol
 from pidm_bench.data.splits import get_split
 from pidm_bench.interface import ObservationBatch, TrainingData
+from pidm_bench.methods.common.torch_utils import torch_generator
+from pidm_bench.methods.pidm_dp.config import PAPER_CODE, TRAINING_KEYS, sampler_settings
+from pidm_bench.methods.pidm_dp.diffusion import Schedule, ddpm_step, predict_x0, strided_step, strided_steps
+from pidm_bench.methods.pidm_dp.guidance import GuidanceLoss, physics_residual, safe_gradient
+from pidm_bench.methods.pidm_dp.method import PIDMDP, DDPMPrior, PureAI
+from pidm_bench.methods.pidm_dp.sampler import GuidedSampler, SamplerSettings
+from pidm_bench.methods.pidm_dp.unet import UNet1D, count_parameters
 from pidm_bench.systems import get_system
 
 SYSTEM = get_system("lorenz63")

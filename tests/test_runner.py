@@ -209,9 +209,9 @@ def test_paired_p_values_are_holm_adjusted_within_a_condition(results_dir):
 def test_a_whole_number_override_of_a_float_setting_names_the_profiles_configuration():
     """``--set dropout=0`` parses to the integer 0; the run must still hash (and reuse the
     cached model of) the profile's ``0.0``, while a real change hashes differently."""
-    from methods.csdi import CSDI
     from pidm_bench.cli import parse_overrides
     from pidm_bench.errors import ConfigError
+    from pidm_bench.methods.csdi import CSDI
     from pidm_bench.provenance import config_hash
     from pidm_bench.systems import get_system
 

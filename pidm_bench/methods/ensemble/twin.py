@@ -11,9 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from methods.ensemble.filter import FilterSettings, run_filter
-from methods.ensemble.smoother import rts_smooth
 from pidm_bench.integrators import rk4_integrate
+from pidm_bench.methods.ensemble.filter import FilterSettings, run_filter
+from pidm_bench.methods.ensemble.smoother import rts_smooth
 from pidm_bench.systems.base import VectorField
 
 

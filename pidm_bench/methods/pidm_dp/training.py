@@ -10,9 +10,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from methods.common.torch_utils import TrainConfig, torch_generator, train
-from methods.pidm_dp.diffusion import Schedule
 from pidm_bench.data.normalisation import Normalisation
+from pidm_bench.methods.common.torch_utils import TrainConfig, torch_generator, train
+from pidm_bench.methods.pidm_dp.diffusion import Schedule
 
 
 def joint_tensor(states: np.ndarray, params: np.ndarray, normalisation: Normalisation) -> torch.Tensor:

@@ -17,19 +17,19 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from methods.pidm_dp.config import PROFILES, TRAINING_KEYS, sampler_settings
 from pidm_bench.interface import Capabilities, Method, ObservationBatch, Reconstruction, TrainingData
+from pidm_bench.methods.pidm_dp.config import PROFILES, TRAINING_KEYS, sampler_settings
 
 if TYPE_CHECKING:
-    from methods.pidm_dp.sampler import LossHook
-    from methods.pidm_dp.unet import UNet1D
+    from pidm_bench.methods.pidm_dp.sampler import LossHook
+    from pidm_bench.methods.pidm_dp.unet import UNet1D
 
 NETWORK_FAMILY = "pidm-dp-network"
 NETWORK_VERSION = "1"
 
 
 def build_network(config: dict[str, Any], channels: int) -> UNet1D:
-    from methods.pidm_dp.unet import UNet1D
+    from pidm_bench.methods.pidm_dp.unet import UNet1D
 
     return UNet1D(
         channels,
@@ -51,7 +51,7 @@ class PIDMDP(Method):
     profiles: ClassVar[dict[str, dict[str, Any]]] = copy.deepcopy(PROFILES)
 
     def __init__(self, system, config=None, device: str = "cpu") -> None:
-        from methods.pidm_dp.diffusion import Schedule
+        from pidm_bench.methods.pidm_dp.diffusion import Schedule
 
         super().__init__(system, config, device)
         self.schedule = Schedule(
@@ -76,9 +76,9 @@ class PIDMDP(Method):
     def fit(self, data: TrainingData) -> dict[str, Any]:
         import torch
 
-        from methods.common.torch_utils import TrainConfig
-        from methods.pidm_dp.training import fit_network, joint_tensor
-        from methods.pidm_dp.unet import count_parameters
+        from pidm_bench.methods.common.torch_utils import TrainConfig
+        from pidm_bench.methods.pidm_dp.training import fit_network, joint_tensor
+        from pidm_bench.methods.pidm_dp.unet import count_parameters
 
         c = self.config
         train_set = data.load("train", int(c["n_train"]))
@@ -109,12 +109,12 @@ class PIDMDP(Method):
         return facts
 
     def save(self, directory: Path) -> None:
-        from methods.common.torch_utils import save_module
+        from pidm_bench.methods.common.torch_utils import save_module
 
         save_module(self.model, directory)
 
     def load(self, directory: Path) -> None:
-        from methods.common.torch_utils import load_module
+        from pidm_bench.methods.common.torch_utils import load_module
 
         load_module(self.model, directory).to(self.device)
 
@@ -123,9 +123,9 @@ class PIDMDP(Method):
         loss (tests only: it exercises the non-finite skip and the exception fallback)."""
         import torch
 
-        from methods.common.torch_utils import torch_generator
-        from methods.pidm_dp.guidance import GuidanceLoss, physics_residual, split_joint
-        from methods.pidm_dp.sampler import GuidedSampler
+        from pidm_bench.methods.common.torch_utils import torch_generator
+        from pidm_bench.methods.pidm_dp.guidance import GuidanceLoss, physics_residual, split_joint
+        from pidm_bench.methods.pidm_dp.sampler import GuidedSampler
 
         c, d = self.config, self.system.state_dim
         loss = GuidanceLoss.from_observations(

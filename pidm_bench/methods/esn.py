@@ -38,8 +38,8 @@ import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
 
-from methods.common.observations import observe_split
 from pidm_bench.interface import Capabilities, Method, ObservationBatch, Reconstruction, TrainingData
+from pidm_bench.methods.common.observations import observe_split
 
 _SHARED = {
     "units": 500,

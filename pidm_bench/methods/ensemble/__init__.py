@@ -3,10 +3,10 @@
 ensemble Rauch-Tung-Striebel smoother and the climatological prior. ``methods.enkf`` wraps
 them as benchmark methods; the twin-experiment tests run them directly."""
 
-from methods.ensemble.analysis import perturbed_obs_analysis
-from methods.ensemble.climatology import Climatology
-from methods.ensemble.filter import FilterResult, FilterSettings, run_filter
-from methods.ensemble.smoother import rts_gain, rts_smooth
+from pidm_bench.methods.ensemble.analysis import perturbed_obs_analysis
+from pidm_bench.methods.ensemble.climatology import Climatology
+from pidm_bench.methods.ensemble.filter import FilterResult, FilterSettings, run_filter
+from pidm_bench.methods.ensemble.smoother import rts_gain, rts_smooth
 
 __all__ = [
     "Climatology",

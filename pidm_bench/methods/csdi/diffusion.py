@@ -14,7 +14,7 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from methods.csdi.model import CSDINet
+from pidm_bench.methods.csdi.model import CSDINet
 
 
 class QuadSchedule:

@@ -28,9 +28,9 @@ import torch
 from torch import nn
 from tqdm.auto import tqdm
 
-from methods.pidm_dp.config import SamplerSettings
-from methods.pidm_dp.diffusion import Schedule, ddpm_step, predict_x0, strided_step, strided_steps
-from methods.pidm_dp.guidance import GuidanceLoss, physics_weight, safe_gradient
+from pidm_bench.methods.pidm_dp.config import SamplerSettings
+from pidm_bench.methods.pidm_dp.diffusion import Schedule, ddpm_step, predict_x0, strided_step, strided_steps
+from pidm_bench.methods.pidm_dp.guidance import GuidanceLoss, physics_weight, safe_gradient
 
 LossHook = Callable[[int, torch.Tensor], torch.Tensor]
 

@@ -181,9 +181,9 @@ class CSDI(Method):
     }
 
     def __init__(self, system: Any, config: dict[str, Any] | None = None, device: str = "cpu") -> None:
-        from methods.common.torch_utils import seeded
-        from methods.csdi.diffusion import QuadSchedule
-        from methods.csdi.model import CSDINet
+        from pidm_bench.methods.common.torch_utils import seeded
+        from pidm_bench.methods.csdi.diffusion import QuadSchedule
+        from pidm_bench.methods.csdi.model import CSDINet
 
         super().__init__(system, config, device)
         c = self.config
@@ -223,8 +223,8 @@ class CSDI(Method):
         conditioning values; all randomness from the batch's own seed."""
         import torch
 
-        from methods.common.torch_utils import torch_generator
-        from methods.csdi.diffusion import noise_loss, protocol_cond_mask, random_cond_mask
+        from pidm_bench.methods.common.torch_utils import torch_generator
+        from pidm_bench.methods.csdi.diffusion import noise_loss, protocol_cond_mask, random_cond_mask
 
         target, seed = batch
         c = self.config
@@ -242,7 +242,7 @@ class CSDI(Method):
     def fit(self, data: TrainingData) -> dict[str, Any]:
         import torch
 
-        from methods.common.torch_utils import TrainConfig, train
+        from pidm_bench.methods.common.torch_utils import TrainConfig, train
 
         c = self.config
         norm = data.normalisation
@@ -276,12 +276,12 @@ class CSDI(Method):
         )
 
     def save(self, directory: Path) -> None:
-        from methods.common.torch_utils import save_module
+        from pidm_bench.methods.common.torch_utils import save_module
 
         save_module(self.net, directory)
 
     def load(self, directory: Path) -> None:
-        from methods.common.torch_utils import load_module
+        from pidm_bench.methods.common.torch_utils import load_module
 
         load_module(self.net, directory)
 
@@ -290,8 +290,8 @@ class CSDI(Method):
         noise comes from its own generator, so its samples do not depend on the batch."""
         import torch
 
-        from methods.common.torch_utils import torch_generator
-        from methods.csdi.diffusion import sample, window_owner, window_starts
+        from pidm_bench.methods.common.torch_utils import torch_generator
+        from pidm_bench.methods.csdi.diffusion import sample, window_owner, window_starts
 
         c = self.config
         b, k, length = cond_values.shape

@@ -17,7 +17,7 @@ import math
 import torch
 from torch import nn
 
-from methods.common.torch_utils import sinusoidal_embedding
+from pidm_bench.methods.common.torch_utils import sinusoidal_embedding
 
 
 def _conv1x1(c_in: int, c_out: int, zero: bool = False) -> nn.Conv1d:

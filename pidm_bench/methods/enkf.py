@@ -28,8 +28,6 @@ from typing import Any
 
 import numpy as np
 
-from methods.ensemble import Climatology, FilterResult, FilterSettings, rts_smooth, run_filter
-from methods.ensemble.filter import Forecast
 from pidm_bench.integrators import rk4_integrate
 from pidm_bench.interface import (
     Capabilities,
@@ -38,6 +36,8 @@ from pidm_bench.interface import (
     Reconstruction,
     TrainingData,
 )
+from pidm_bench.methods.ensemble import Climatology, FilterResult, FilterSettings, rts_smooth, run_filter
+from pidm_bench.methods.ensemble.filter import Forecast
 from pidm_bench.systems import System
 from pidm_bench.systems.base import VectorField
 

@@ -35,8 +35,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from methods.common.observations import observe_split
 from pidm_bench.interface import Capabilities, Method, ObservationBatch, Reconstruction, TrainingData
+from pidm_bench.methods.common.observations import observe_split
 
 if TYPE_CHECKING:
     import torch
@@ -93,8 +93,8 @@ class GRUODE(Method):
     def __init__(self, system: Any, config: dict[str, Any] | None = None, device: str = "cpu") -> None:
         super().__init__(system, config, device)
 
-        from methods.common.torch_utils import seeded
-        from methods.gru_ode.network import GRUODEBayes
+        from pidm_bench.methods.common.torch_utils import seeded
+        from pidm_bench.methods.gru_ode.network import GRUODEBayes
 
         c = self.config
         self.model = seeded(
@@ -117,7 +117,7 @@ class GRUODE(Method):
         return y, torch.as_tensor(mask, device=self.device)
 
     def fit(self, data: TrainingData) -> dict[str, Any]:
-        from methods.common.torch_utils import TrainConfig, train
+        from pidm_bench.methods.common.torch_utils import TrainConfig, train
 
         c = self.config
         norm = data.normalisation
@@ -158,12 +158,12 @@ class GRUODE(Method):
         )
 
     def save(self, directory: Path) -> None:
-        from methods.common.torch_utils import save_module
+        from pidm_bench.methods.common.torch_utils import save_module
 
         save_module(self.model, directory)
 
     def load(self, directory: Path) -> None:
-        from methods.common.torch_utils import load_module
+        from pidm_bench.methods.common.torch_utils import load_module
 
         load_module(self.model, directory)
 

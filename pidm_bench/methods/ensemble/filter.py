@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from methods.ensemble.analysis import perturbed_obs_analysis
-from methods.ensemble.smoother import rts_gain
+from pidm_bench.methods.ensemble.analysis import perturbed_obs_analysis
+from pidm_bench.methods.ensemble.smoother import rts_gain
 
 Forecast = Callable[[np.ndarray], np.ndarray]
 

@@ -23,7 +23,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from methods.common.torch_utils import sinusoidal_embedding
+from pidm_bench.methods.common.torch_utils import sinusoidal_embedding
 
 GROUPS = 8  # GroupNorm groups (paper code: GroupNorm(8))
 
