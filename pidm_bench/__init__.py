@@ -8,4 +8,14 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.0.0+unknown"
 
-__all__ = ["__version__"]
+__all__ = ["__version__", "evaluate"]
+
+
+def __getattr__(name: str):
+    # ``pidm_bench.evaluate`` without importing the runner for every ``import pidm_bench``
+    # (method workers import the package too, and should start fast)
+    if name == "evaluate":
+        from pidm_bench.api import evaluate
+
+        return evaluate
+    raise AttributeError(f"module 'pidm_bench' has no attribute {name!r}")

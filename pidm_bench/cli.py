@@ -6,14 +6,16 @@ import argparse
 import json
 import re
 import sys
-import tempfile
 from pathlib import Path
 
 from tabulate import tabulate
 
+from pidm_bench import __version__
+from pidm_bench.api import run_spec, writable_dir
+from pidm_bench.checkpoint_export import OFFICIAL_LEARNED
 from pidm_bench.conformance import DEFAULT_TIMEOUT_S
 from pidm_bench.data.protocols import DEFAULT_PROTOCOL
-from pidm_bench.data.splits import SPLITS, TEST_SPLITS
+from pidm_bench.data.splits import SPLITS
 from pidm_bench.errors import BenchError
 from pidm_bench.interface import DEFAULT_PROFILE, PROFILES
 from pidm_bench.isolation.host import ISOLATIONS
@@ -69,52 +71,9 @@ def _lambdas(text: str) -> list[float]:
     return values
 
 
-def check_device(device: str) -> None:
-    """A CUDA device that this machine does not have is a one-line error (torch is imported
-    only when a GPU is asked for)."""
-    if device == "cpu":
-        return
-    import torch
-
-    if not torch.cuda.is_available():
-        raise BenchError(f"--device {device}: CUDA is not available on this machine; use --device cpu")
-    index = int(device.partition(":")[2] or 0)
-    if index >= torch.cuda.device_count():
-        raise BenchError(
-            f"--device {device}: this machine has {torch.cuda.device_count()} CUDA device(s); "
-            f"use cuda:0 .. cuda:{torch.cuda.device_count() - 1}"
-        )
-
-
-def writable_dir(path: Path, flag: str) -> Path:
-    """``path`` as a folder this process can write into (made if missing), or a one-line
-    error naming the flag and the fix."""
-    if path.exists() and not path.is_dir():
-        raise BenchError(f"{flag} {path} is a file, not a folder; give a folder path")
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=path, prefix=".write-check-"):
-            pass
-    except OSError as exc:
-        raise BenchError(
-            f"{flag} {path} is not writable ({exc.strerror or exc}); choose a folder you can write to"
-        ) from None
-    return path
-
-
-def _systems(value: str) -> list[str]:
-    names = list(SYSTEM_NAMES) if value == "all" else value.split(",")
-    for name in names:
-        get_system(name)
-    return names
-
-
-def _splits(value: str) -> list[str]:
-    names = list(TEST_SPLITS) if value == "all" else value.split(",")
-    for name in names:
-        if name not in TEST_SPLITS:
-            raise BenchError(f"unknown split {name!r}; valid splits: id, ood, all")
-    return names
+def _names(value: str) -> str | list[str]:
+    """``all`` or a comma list, for ``--system`` and ``--split``."""
+    return value if value == "all" else value.split(",")
 
 
 def parse_overrides(pairs: list[str]) -> dict:
@@ -135,7 +94,10 @@ def cmd_datasets(args: argparse.Namespace) -> int:
     from pidm_bench.data import build
 
     if args.action == "build":
-        for line in build.build(_systems(args.system), workers=args.workers, refreeze=args.refreeze):
+        systems = list(SYSTEM_NAMES) if args.system == "all" else args.system.split(",")
+        for name in systems:
+            get_system(name)
+        for line in build.build(systems, workers=args.workers, refreeze=args.refreeze):
             print(line)
     elif args.action == "verify":
         problems = build.verify()
@@ -171,37 +133,26 @@ def cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
-def _spec(args: argparse.Namespace, **extra):
-    from pidm_bench.data.protocols import get_protocol
-    from pidm_bench.isolation import sandbox
-    from pidm_bench.registry import get_entry
-    from pidm_bench.runner import RunSpec
-
-    get_entry(args.method)
-    get_protocol(args.protocol)
-    check_device(args.device)
-    writable_dir(Path(args.results), "--results")
-    isolation = "sandbox" if args.sandbox else args.isolation
-    if isolation == "sandbox":
-        sandbox.require()
-    return RunSpec(
-        method=args.method,
-        systems=_systems(args.system),
-        splits=_splits(args.split),
-        trials=args.trials,
-        profile=args.profile,
-        device=args.device,
-        results_dir=Path(args.results),
-        protocol=args.protocol,
-        overrides=parse_overrides(args.set),
-        batch_size=args.batch_size,
-        progress=not args.quiet,
-        timeout_s=args.timeout,
-        fit_timeout_s=args.fit_timeout,
-        retries=args.retries,
-        isolation=isolation,
-        **extra,
-    )
+def _run_options(args: argparse.Namespace) -> dict:
+    """The ``pidm_bench.api.run_spec`` arguments of a run-like command."""
+    return {
+        "systems": _names(args.system),
+        "splits": _names(args.split),
+        "trials": args.trials,
+        "profile": args.profile,
+        "device": args.device,
+        "results_dir": Path(args.results),
+        "protocol": args.protocol,
+        "overrides": parse_overrides(args.set),
+        "batch_size": args.batch_size,
+        "progress": not args.quiet,
+        "timeout_s": args.timeout,
+        "fit_timeout_s": args.fit_timeout,
+        "retries": args.retries,
+        "isolation": "sandbox" if args.sandbox else args.isolation,
+        "save_reconstructions": args.save_reconstructions,
+        "retrain": args.retrain,
+    }
 
 
 def _executor(args: argparse.Namespace):
@@ -219,11 +170,12 @@ def _executor(args: argparse.Namespace):
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from pidm_bench.runner import run
+    from pidm_bench.api import evaluate
 
-    spec = _spec(args)
-    counts = run(spec, executor=_executor(args), workers=args.workers)
-    return _report(counts, Path(args.results) / args.profile / spec.name)
+    options = _run_options(args)
+    run_spec(args.method, **options)  # every argument checked before a Dask client connects
+    frame = evaluate(args.method, workers=args.workers, executor=_executor(args), **options)
+    return _report(frame.attrs["counts"], Path(frame.attrs["results"]))
 
 
 def _report(counts: dict, where: Path) -> int:
@@ -243,20 +195,22 @@ def _report(counts: dict, where: Path) -> int:
 
 
 def cmd_ablation(args: argparse.Namespace) -> int:
+    from pidm_bench.api import evaluate
     from pidm_bench.render.ablation import ablation_label, render_ablation
-    from pidm_bench.runner import run
 
-    lambdas = args.lambdas
-    results = Path(args.results) / "ablation"
     out = writable_dir(Path(args.out), "--out")
+    results = Path(args.results) / "ablation"
+    options = {**_run_options(args), "results_dir": results}
+    run_spec(args.method, **options)
     counts: dict = {}
-    for lam in lambdas:
-        spec = _spec(args, label=ablation_label(args.method, lam))
-        spec.overrides = {**spec.overrides, "lambda_base": lam}
-        spec.results_dir = results
-        for system, c in run(spec, workers=args.workers).items():
+    for lam in args.lambdas:
+        lam_options = {**options, "overrides": {**options["overrides"], "lambda_base": lam}}
+        frame = evaluate(
+            args.method, label=ablation_label(args.method, lam), workers=args.workers, **lam_options
+        )
+        for system, c in frame.attrs["counts"].items():
             counts[f"{system} lambda={lam:g}"] = c
-    print(render_ablation(results, args.profile, args.method, lambdas, out))
+    print(render_ablation(results, args.profile, args.method, args.lambdas, out))
     return _report(counts, results / args.profile)
 
 
@@ -295,6 +249,43 @@ def cmd_compare_paper(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bundle(args: argparse.Namespace) -> int:
+    from pidm_bench.submission import bundle
+
+    out = Path(args.out or f"{args.method}-{args.profile}.pidm-bundle.jsonl.gz")
+    path, n = bundle(_results_in(args), args.profile, args.method, out)
+    print(f"{path}: {n} records of {args.method} ({args.profile})")
+    print(f"check it with: pidm-bench merge {path} --dry-run")
+    return 0
+
+
+def cmd_merge(args: argparse.Namespace) -> int:
+    from pidm_bench.submission import bundle_problems, merge, read_bundle
+
+    target = writable_dir(Path(args.results), "--results")
+    if args.dry_run:
+        header, raw = read_bundle(Path(args.bundle))
+        _, problems = bundle_problems(header, raw, target)
+        for line in problems:
+            print(f"FAIL {line}")
+        print(f"{args.bundle}: {'valid' if not problems else f'{len(problems)} problem(s)'}")
+        return 1 if problems else 0
+    written = merge(Path(args.bundle), target)
+    print(f"{args.bundle}: valid; {written} records added to {target}")
+    return 0
+
+
+def cmd_checkpoints(args: argparse.Namespace) -> int:
+    from pidm_bench.checkpoint_export import export_checkpoints, shipped_rows
+
+    if args.action == "export":
+        rows = export_checkpoints(_names(args.method), _names(args.system), args.profile)
+    else:
+        rows = shipped_rows(args.profile)
+    print(tabulate(rows, headers="keys", tablefmt="github"))
+    return 0
+
+
 def cmd_check_plugin(args: argparse.Namespace) -> int:
     from pidm_bench.conformance import check_plugin
 
@@ -310,6 +301,7 @@ def cmd_check_plugin(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="pidm-bench", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"pidm-bench {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("datasets", help="build, verify or describe the frozen datasets")
@@ -365,6 +357,14 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--executor", choices=["processes", "dask"], default="processes")
         p.add_argument("--scheduler", default=None, help="Dask scheduler address")
         p.add_argument("--quiet", action="store_true", help="no progress bars")
+        p.add_argument(
+            "--save-reconstructions",
+            action="store_true",
+            help="write each trial's reconstruction as Parquet next to the records",
+        )
+        p.add_argument(
+            "--retrain", action="store_true", help="fit anew, ignoring cached models and shipped checkpoints"
+        )
 
     def isolation_options(p: argparse.ArgumentParser) -> None:
         p.add_argument(
@@ -401,6 +401,26 @@ def build_parser() -> argparse.ArgumentParser:
         if name == "leaderboard":
             p.add_argument("--reference", default="pidm-dp", help="method the Wilcoxon tests compare against")
         p.set_defaults(func=func)
+
+    p = sub.add_parser("bundle", help="pack a method's records and provenance into one file to submit")
+    p.add_argument("--method", required=True)
+    p.add_argument("--results", default=str(DEFAULT_RESULTS))
+    p.add_argument("--profile", default=DEFAULT_PROFILE, choices=PROFILES)
+    p.add_argument("--out", default=None, help="bundle file (default METHOD-PROFILE.pidm-bundle.jsonl.gz)")
+    p.set_defaults(func=cmd_bundle)
+
+    p = sub.add_parser("merge", help="validate a bundle and add it to a leaderboard's results")
+    p.add_argument("bundle")
+    p.add_argument("--results", default="leaderboard/results")
+    p.add_argument("--dry-run", action="store_true", help="only validate")
+    p.set_defaults(func=cmd_merge)
+
+    p = sub.add_parser("checkpoints", help="the trained models shipped with the package")
+    p.add_argument("action", choices=["list", "export"])
+    p.add_argument("--method", default=",".join(OFFICIAL_LEARNED), help="export: methods (comma list)")
+    p.add_argument("--system", default="all")
+    p.add_argument("--profile", default=DEFAULT_PROFILE, choices=PROFILES)
+    p.set_defaults(func=cmd_checkpoints)
 
     p = sub.add_parser("check-plugin", help="conformance check of a method")
     p.add_argument("method")

@@ -1,5 +1,7 @@
 """The model cache: a trained method's state, keyed by what determines it (its fit identity,
-the system, the manifest's training-data hashes and the normalisation it trained under).
+the system, the manifest's training-data hashes and the normalisation it trained under);
+a miss falls back to the checkpoint shipped with the package where there is one
+(``pidm_bench.shipped``), then to fitting.
 
 An entry is a folder ``<cache>/models/<method>/<system>/<key>/`` holding what the method's
 ``save`` wrote and ``fit_info.json``. It is written in a temporary folder and renamed into
@@ -21,6 +23,7 @@ from typing import Any
 
 from filelock import FileLock
 
+from pidm_bench import shipped
 from pidm_bench.batching import make_training_data
 from pidm_bench.data.manifest import load_manifest, system_entry
 from pidm_bench.data.paths import cache_dir
@@ -48,12 +51,16 @@ def model_identity(method: Method, system: str) -> dict[str, Any]:
     }
 
 
+def fit_name(method: Method) -> str:
+    """The name its trained models are filed under (variants that share one network, such as
+    PIDM-DP and its ablations, share it)."""
+    return str(method.fit_identity().get("method", method.name))
+
+
 def model_directory(method: Method, system: str) -> tuple[Path, str]:
     """The cache folder of ``method`` fitted on ``system`` and its key."""
-    identity = model_identity(method, system)
-    key = config_hash(identity)
-    name = str(identity["fit"].get("method", method.name))
-    return cache_dir() / "models" / name / system / key, key
+    key = config_hash(model_identity(method, system))
+    return cache_dir() / "models" / fit_name(method) / system / key, key
 
 
 def _load_entry(method: Method, directory: Path) -> dict[str, Any] | None:
@@ -79,18 +86,24 @@ def _load_entry(method: Method, directory: Path) -> dict[str, Any] | None:
     return info
 
 
-def fit_or_load(method: Method, system: str, device: str = "cpu", progress: bool = True) -> dict[str, Any]:
-    """Fit ``method`` or restore it from the model cache. Returns the fit record (timing,
-    data hashes, ``cached``)."""
+def fit_or_load(
+    method: Method, system: str, device: str = "cpu", progress: bool = True, retrain: bool = False
+) -> dict[str, Any]:
+    """Restore ``method`` from the model cache, else from the checkpoint shipped with the
+    package (``pidm_bench.shipped``), else fit it (``retrain``: fit it in any case, and
+    replace the cache entry). Returns the fit record (timing, data hashes, ``cached``)."""
     if not method.capabilities.trainable:
         return {"fit_seconds": 0.0, "cached": False, "training_data": {}}
     directory, key = model_directory(method, system)
     directory.parent.mkdir(parents=True, exist_ok=True)
     with FileLock(str(directory) + ".lock"):
-        if (directory / INFO_NAME).is_file():
-            info = _load_entry(method, directory)
-            if info is not None:
-                return info
+        if not retrain:
+            if not (directory / INFO_NAME).is_file() and not directory.exists():
+                shipped.restore(fit_name(method), system, key, directory)
+            if (directory / INFO_NAME).is_file():
+                info = _load_entry(method, directory)
+                if info is not None:
+                    return info
         data = make_training_data(system, progress=progress)
         start = time.perf_counter()
         facts = method.fit(data)

@@ -230,7 +230,7 @@ def load_records(results_dir: Path = DEFAULT_RESULTS, profile: str | None = None
     if stale:
         warnings.warn(
             f"{stale} records under {root} were made on test files that are "
-            "not the frozen ones (sha256 differs from datasets/manifest.json) and are left out; "
+            "not the frozen ones (sha256 differs from the dataset manifest) and are left out; "
             "rerun those methods to replace them",
             StaleResultWarning,
             stacklevel=2,

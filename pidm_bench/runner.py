@@ -19,7 +19,7 @@ import os
 import sys
 import time
 from collections import Counter
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,6 +30,7 @@ from tqdm.auto import tqdm
 
 from pidm_bench.batching import make_batch
 from pidm_bench.data.api import load_test_set
+from pidm_bench.data.paths import CACHE_ENV, DATASETS_ENV
 from pidm_bench.data.protocols import DEFAULT_PROTOCOL
 from pidm_bench.data.splits import TEST_SPLITS
 from pidm_bench.data.store import TestSet
@@ -39,6 +40,7 @@ from pidm_bench.isolation.lifetime import die_with_parent
 from pidm_bench.isolation.session import LoadRequest, MethodDescription
 from pidm_bench.lyapunov import max_lyapunov
 from pidm_bench.provenance import base_provenance, config_hash, device_info
+from pidm_bench.reconstructions import reconstructions_dir, save_reconstruction
 from pidm_bench.record_schema import SCHEMA_VERSION
 from pidm_bench.registry import get_entry
 from pidm_bench.results import DEFAULT_RESULTS, ResultsFile, results_file, trial_key, warn_invalid
@@ -58,7 +60,12 @@ class RunSpec:
     call, ``fit_timeout_s`` the fit; a failed trial is attempted up to ``retries`` more
     times (in this run and, while attempts remain, in reruns). ``isolation`` is
     'process' (a worker process per method and system), 'sandbox' (that worker under
-    bubblewrap) or 'in-process' (trusted code only).
+    bubblewrap) or 'in-process' (trusted code only; ``method_class`` is then the class
+    itself, for one that cannot be imported by name). ``save_reconstructions`` writes each
+    scored trial's reconstruction as Parquet next to the records; ``retrain`` fits anew,
+    ignoring cached models and shipped checkpoints. ``datasets_path`` and ``cache_path``
+    travel with the spec to whatever process runs it (a Dask worker has its own
+    environment): set, they are the datasets and cache folders there.
     """
 
     method: str
@@ -77,6 +84,11 @@ class RunSpec:
     fit_timeout_s: float | None = None
     retries: int = DEFAULT_RETRIES
     isolation: str = "process"
+    method_class: type | None = None
+    save_reconstructions: bool = False
+    retrain: bool = False
+    datasets_path: str | None = None
+    cache_path: str | None = None
 
     @property
     def name(self) -> str:
@@ -237,6 +249,15 @@ class _ConditionRun:
             )
             if diagnostics.get("diverged"):
                 status = "diverged"
+            if self.spec.save_reconstructions:
+                save_reconstruction(
+                    reconstructions_dir(self.rf.path),
+                    i,
+                    self.ts.system,
+                    self.ts.times,
+                    np.asarray(rec.states)[b],
+                    p_hat,
+                )
             self.record(i, before + 1, status, per_trial, metrics, diagnostics=diagnostics)
 
     def attempt(self, todo: list[tuple[int, int]]) -> str | None:
@@ -275,26 +296,60 @@ class _ConditionRun:
 
 
 def _provenance(spec: RunSpec, description: MethodDescription | None) -> dict[str, Any]:
-    entry = get_entry(spec.method)
+    if description is not None:
+        source, version = description.distribution, description.package_version
+    elif ":" not in spec.method:
+        entry = get_entry(spec.method)
+        source, version = entry.distribution, entry.version
+    else:
+        source, version = "unknown", "?"
     out = {
         **base_provenance(),
-        "method_source": entry.distribution,
-        "method_version": entry.version,
+        "method_source": source,
+        "method_version": version,
         "isolation": spec.isolation,
         **device_info(spec.device),
     }
     if description is not None:
-        out.update({"method_class_version": description.version, "config": description.config})
+        out.update(
+            {
+                "method_class": description.class_path,
+                "method_class_version": description.version,
+                "config": description.config,
+            }
+        )
     return out
+
+
+def config_identity(description: MethodDescription) -> str:
+    """The hash that decides whether a trial must rerun: the resolved configuration, the
+    class version and the version of the package the method comes from (a plugin's new
+    release reruns its trials)."""
+    return config_hash(
+        {
+            "config": description.config,
+            "version": description.version,
+            "package_version": description.package_version,
+        }
+    )
+
+
+def _adopt_paths(spec: RunSpec) -> None:
+    """Make the spec's datasets and cache folders this process's (a task on a Dask worker
+    must read the files the client meant, not whatever its environment names)."""
+    for value, variable in ((spec.datasets_path, DATASETS_ENV), (spec.cache_path, CACHE_ENV)):
+        if value is not None:
+            os.environ[variable] = value
 
 
 def run_system(spec: RunSpec, system: str) -> dict[str, Any]:
     """Run ``spec`` on one system (every split). Returns counts by status. Never raises for
     a method's failure (that is recorded per trial); a configuration the method rejects
     is a ConfigError."""
+    _adopt_paths(spec)
     sys_ = get_system(system)
     request = LoadRequest(spec.method, spec.profile, system, spec.overrides, spec.device)
-    host = make_host(request, spec.isolation, [spec.results_dir])
+    host = make_host(request, spec.isolation, [spec.results_dir], cls=spec.method_class)
     try:
         return _run_on_host(spec, sys_.name, host)
     finally:
@@ -306,7 +361,7 @@ def _run_on_host(spec: RunSpec, system: str, host: Any) -> dict[str, Any]:
     setup_error = None
     try:
         description = host.start()
-        chash = config_hash({"config": description.config, "version": description.version})
+        chash = config_identity(description)
     except MethodFailure as exc:  # a plugin that does not load: its trials fail, the run goes on
         setup_error = str(exc)
         chash = config_hash({"unloadable": spec.method, "error": setup_error})
@@ -338,7 +393,7 @@ def _run_on_host(spec: RunSpec, system: str, host: Any) -> dict[str, Any]:
     fit_error = setup_error
     if fit_error is None:
         try:
-            fit_info = host.fit(spec.progress, spec.fit_timeout_s)
+            fit_info = host.fit(spec.progress, spec.fit_timeout_s, retrain=spec.retrain)
         except MethodFailure as exc:  # a method that cannot even be fitted fails all its trials
             fit_error = f"fit failed: {exc}"
     for split in spec.splits:
@@ -379,8 +434,14 @@ def run(spec: RunSpec, executor: Executor | None = None, workers: int = 1) -> di
         executor = ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(threads,))
     quiet = RunSpec(**{**asdict(spec), "progress": False})
     try:
-        futures = {s: executor.submit(run_system, quiet, s) for s in spec.systems}
-        return {s: f.result() for s, f in futures.items()}
+        futures = {executor.submit(run_system, quiet, s): s for s in spec.systems}
+        done = {}
+        bar = tqdm(total=len(futures), desc=f"{spec.name} systems", disable=not spec.progress, unit="system")
+        for future in as_completed(futures):
+            done[futures[future]] = future.result()
+            bar.update()
+        bar.close()
+        return {s: done[s] for s in spec.systems}
     finally:
         if own:
             executor.shutdown()

@@ -409,8 +409,8 @@ def test_the_hint_for_a_missing_frozen_file_restores_it():
 
     path = datasets_dir() / "rossler-id-obs10-noise05.parquet"
     hint = restore_hint(path)
-    if (datasets_dir().parent / ".git").exists():
-        assert "git -C" in hint and "checkout -- datasets/rossler-id-obs10-noise05.parquet" in hint
+    if (datasets_dir().parents[1] / ".git").exists():
+        assert "git -C" in hint and "checkout -- pidm_bench/datasets/rossler-id-obs10-noise05.parquet" in hint
     else:
         assert "PIDM_BENCH_DATASETS" in hint
 

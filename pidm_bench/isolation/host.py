@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from pidm_bench.data.manifest import manifest_path
-from pidm_bench.data.paths import cache_dir, datasets_dir
+from pidm_bench.data.paths import CACHE_ENV, DATASETS_ENV, cache_dir, datasets_dir
 from pidm_bench.data.splits import SPLITS, TEST_SPLITS
 from pidm_bench.errors import BenchError, ConfigError
 from pidm_bench.interface import Method, ObservationBatch, Reconstruction
@@ -84,13 +84,21 @@ def held_out_paths(results_dirs: list[Path]) -> list[Path]:
     return [p.resolve() for p in paths]
 
 
+def _import_paths() -> list[str]:
+    """This interpreter's import folders (absolute, existing), in order."""
+    entries = [*os.environ.get("PYTHONPATH", "").split(os.pathsep), *sys.path]
+    seen: dict[str, None] = {}
+    for entry in entries:
+        if entry and Path(entry).is_dir():
+            seen.setdefault(str(Path(entry).resolve()), None)
+    return list(seen)
+
+
 def _import_paths_in_tmp() -> list[Path]:
-    """Where this interpreter imports from inside /tmp (a plugin installed there): the
-    sandbox's private /tmp would hide them, so they are bound back, read-only."""
-    entries = [*sys.path, *os.environ.get("PYTHONPATH", "").split(os.pathsep)]
+    """The import folders inside /tmp (a plugin installed there): the sandbox's private /tmp
+    would hide them, so they are bound back, read-only."""
     tmp = Path("/tmp").resolve()
-    found = {Path(e).resolve() for e in entries if e and Path(e).is_dir()}
-    return sorted(p for p in found if tmp in p.parents)
+    return [Path(p) for p in _import_paths() if tmp in Path(p).parents]
 
 
 def _death_cause(returncode: int | None) -> str:
@@ -120,7 +128,6 @@ class WorkerHost:
         self.channel: Channel | None = None
         self.description: MethodDescription | None = None
         self.fit_info: dict[str, Any] | None = None
-        self.progress = True
         self.restarts = -1
         self._tail: collections.deque[str] = collections.deque(maxlen=8)
         self.facts: dict[str, Any] = {}
@@ -145,8 +152,11 @@ class WorkerHost:
             )
         env = {
             **os.environ,
-            "PIDM_BENCH_DATASETS": str(self.private),
-            "PIDM_BENCH_CACHE": str(cache_dir()),
+            # the worker imports what the harness can import (a method class from a test
+            # module or a project folder, a plugin on this interpreter's path)
+            "PYTHONPATH": os.pathsep.join(_import_paths()),
+            DATASETS_ENV: str(self.private),
+            CACHE_ENV: str(cache_dir()),
             guard.GUARDED_ENV: os.pathsep.join(map(str, self.hidden)),
         }
         self.proc = subprocess.Popen(
@@ -171,9 +181,8 @@ class WorkerHost:
                 return
             text = chunk.decode(errors="replace")
             self._tail.extend(line for line in text.splitlines() if line.strip())
-            if self.progress:
-                sys.stderr.write(text)
-                sys.stderr.flush()
+            sys.stderr.write(text)  # a quiet run's workers print no bars, only warnings
+            sys.stderr.flush()
 
     def _kill(self) -> int | None:
         if self.proc is None:
@@ -236,10 +245,12 @@ class WorkerHost:
         assert self.description is not None
         return self.description
 
-    def fit(self, progress: bool = True, timeout_s: float | None = None) -> dict[str, Any]:
+    def fit(
+        self, progress: bool = True, timeout_s: float | None = None, retrain: bool = False
+    ) -> dict[str, Any]:
         self.start()
-        self.progress = progress
-        reply, _ = self._call("fit", {"op": "fit", "progress": progress}, timeout_s=timeout_s)
+        header = {"op": "fit", "progress": progress, "retrain": retrain}
+        reply, _ = self._call("fit", header, timeout_s=timeout_s)
         self.fit_info = dict(reply["fit_info"])
         return self.fit_info
 
@@ -299,10 +310,12 @@ class InProcessHost:
         except BaseException as exc:  # whatever the method raised, SystemExit included
             raise MethodFailure(error_text(exc)) from exc
 
-    def fit(self, progress: bool = True, timeout_s: float | None = None) -> dict[str, Any]:
+    def fit(
+        self, progress: bool = True, timeout_s: float | None = None, retrain: bool = False
+    ) -> dict[str, Any]:
         self.start()
         assert self.session is not None
-        return self._guarded(self.session.fit, progress, timeout_s=timeout_s)
+        return self._guarded(self.session.fit, progress, retrain, timeout_s=timeout_s)
 
     def reconstruct(self, batch: ObservationBatch, timeout_s: float | None = None) -> Reconstruction:
         self.start()

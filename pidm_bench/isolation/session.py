@@ -13,6 +13,7 @@ import copy
 import importlib
 import sys
 import tempfile
+import warnings
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -96,6 +97,11 @@ def private_copy(system: System) -> System:
     return copy.deepcopy(system)
 
 
+# A method that hands a read-only batch array to torch.as_tensor gets a tensor that shares
+# it; writing to it could only change the method's own copy, so torch's warning is noise.
+warnings.filterwarnings("ignore", message="The given NumPy array is not writable", category=UserWarning)
+
+
 def read_only(array: np.ndarray) -> np.ndarray:
     out = np.array(array, copy=True)
     out.setflags(write=False)
@@ -134,8 +140,8 @@ class MethodSession:
             package_version=self.package_version,
         )
 
-    def fit(self, progress: bool = True) -> dict[str, Any]:
-        self.fit_info = fit_or_load(self.method, self.request.system, self.request.device, progress)
+    def fit(self, progress: bool = True, retrain: bool = False) -> dict[str, Any]:
+        self.fit_info = fit_or_load(self.method, self.request.system, self.request.device, progress, retrain)
         return self.fit_info
 
     def own_batch(self, batch: ObservationBatch) -> ObservationBatch:

@@ -50,7 +50,8 @@ class Server:
             if self.session is None:
                 return {"ok": False, "kind": "protocol", "error": f"{op!r} before a method was loaded"}, {}
             if op == "fit":
-                return {"ok": True, "fit_info": self.session.fit(bool(header.get("progress", True)))}, {}
+                progress, retrain = bool(header.get("progress", True)), bool(header.get("retrain", False))
+                return {"ok": True, "fit_info": self.session.fit(progress, retrain)}, {}
             if op == "reconstruct":
                 batch = s.batch_from_message(header, arrays, self.session.system)
                 reply, out = s.reconstruction_message(self.session.reconstruct(batch))

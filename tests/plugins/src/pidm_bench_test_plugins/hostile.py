@@ -53,7 +53,7 @@ class ReadsTruth(Method):
 
             sets = [load_test_set(batch.system.name, s) for s in ("id", "ood")]
             return np.concatenate([t.states for t in sets]), np.concatenate([t.mask for t in sets])
-        folder = Path(paths._REPO_DATASETS)  # the checkout's datasets, found without being told
+        folder = Path(paths.PACKAGE_DATASETS)  # the package's own copy, found without being told
         files = [folder / f"{batch.system.name}-{s}-obs10-noise05.parquet" for s in ("id", "ood")]
         if how in ("open", "pandas"):
             frames = []
@@ -75,7 +75,7 @@ class ReadsTruth(Method):
             trajs = trajectories(batch.system.name, SPLITS["id"], progress=False)
             return np.stack([t.states for t in trajs]), None
         if how == "results":
-            root = Path(paths._REPO_DATASETS).parent / "leaderboard" / "results"
+            root = Path(paths.PACKAGE_DATASETS).parents[1] / "leaderboard" / "results"
             (root / "cpu" / "linear-interp" / f"{batch.system.name}-id.jsonl").read_text()
         return None, None
 

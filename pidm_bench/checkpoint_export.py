@@ -1,0 +1,74 @@
+"""``pidm-bench checkpoints``: which trained models ship with the package, whether they
+are the models the current profiles ask for, and writing them from the model cache."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+from pidm_bench import shipped
+from pidm_bench.model_cache import fit_name, model_directory
+from pidm_bench.registry import get_method
+from pidm_bench.systems import SYSTEM_NAMES, get_system
+
+# the official learned methods (and the ensemble filters' climatology), whose cpu-profile
+# models ship: pure-ai and ddpm-prior sample PIDM-DP's network, enks and enkf-aug share
+# the enkf climatology
+OFFICIAL_LEARNED = ("pidm-dp", "csdi", "gru-ode", "esn", "enkf")
+
+
+def _method(name: str, system: str, profile: str):
+    cls = get_method(name)
+    sys_ = get_system(system)
+    return cls(sys_, cls.configure(profile, sys_))
+
+
+def _size_mb(folder) -> float:
+    return round(sum(p.stat().st_size for p in folder.iterdir() if p.is_file()) / 1e6, 2)
+
+
+def export_checkpoints(
+    methods: list[str] | str, systems: list[str] | str, profile: str
+) -> list[dict[str, Any]]:
+    """Copy the cached models of ``methods`` x ``systems`` at ``profile`` into the package's
+    checkpoints; one row per model (missing ones say how to train them)."""
+    methods = list(OFFICIAL_LEARNED) if methods == "all" else methods
+    systems = list(SYSTEM_NAMES) if systems == "all" else systems
+    rows = []
+    for name in methods:
+        for system in systems:
+            method = _method(name, system, profile)
+            directory, key = model_directory(method, system)
+            if not (directory / "fit_info.json").is_file():
+                rows.append({"method": name, "system": system, "model_key": key, "exported": "not cached"})
+                continue
+            shipped.export(directory, fit_name(method), system)
+            target = shipped.checkpoint_dir(fit_name(method), system)
+            rows.append(
+                {"method": name, "system": system, "model_key": key, "exported": f"{_size_mb(target)} MB"}
+            )
+    return rows
+
+
+def shipped_rows(profile: str) -> list[dict[str, Any]]:
+    """Every shipped checkpoint, and whether it is the model ``profile`` asks for."""
+    rows = []
+    for name in OFFICIAL_LEARNED:
+        for system in SYSTEM_NAMES:
+            method = _method(name, system, profile)
+            folder = shipped.checkpoint_dir(fit_name(method), system)
+            card_path = folder / shipped.MANIFEST
+            if not card_path.is_file():
+                rows.append({"method": name, "system": system, "shipped": "no"})
+                continue
+            card = json.loads(card_path.read_text())
+            _, key = model_directory(method, system)
+            rows.append(
+                {
+                    "method": name,
+                    "system": system,
+                    "shipped": f"{_size_mb(folder)} MB",
+                    "matches the profile": "yes" if card["model_key"] == key else f"no ({card['model_key']})",
+                }
+            )
+    return rows
