@@ -128,12 +128,16 @@ class TrainingData:
 
     ``load(split, n)`` returns the first ``n`` trajectories of 'train' or 'val' as a
     ``pidm_bench.data.TrainingSet``; what was loaded is remembered for provenance.
+    ``monitor`` (None outside tuning) is called by a learned method's training loop after
+    each epoch with the epoch and its validation loss; the tuner's monitor stops a trial
+    that falls behind or overruns its budget by raising.
     """
 
     system: System
     normalisation: Normalisation
     loader: Callable[[str, int | None], Any]
     loaded: dict[str, str] = field(default_factory=dict)
+    monitor: Callable[[int, float], None] | None = None
 
     def load(self, split: str = "train", n: int | None = None) -> Any:
         data = self.loader(split, n)
@@ -177,6 +181,10 @@ class Method(ABC):
     # settings that only ``reconstruct`` reads (number of samples, window stride): left out
     # of ``fit_identity``, so changing one reuses the trained model instead of retraining
     sampling_keys: ClassVar[frozenset[str]] = frozenset()
+    # what ``pidm-bench tune`` searches: configuration keys of the cpu profile mapped to
+    # ``pidm_bench.tuning.space`` specs (FloatRange, IntRange, Choice), with an optional
+    # ``per_system`` table like the profiles'; empty: the method is not tuned
+    search_space: ClassVar[dict[str, Any]] = {}
 
     def __init__(self, system: System, config: dict[str, Any] | None = None, device: str = "cpu") -> None:
         self.system = system
@@ -238,6 +246,11 @@ class Method(ABC):
     def fit(self, data: TrainingData) -> dict[str, Any]:
         """Learn from the training split; returns a dict of training facts (epochs, losses)."""
         return {}
+
+    def parameter_count(self) -> int | None:
+        """How many learned numbers the fitted method holds (network weights, readout
+        coefficients), for the cost table; None where the method does not say."""
+        return None
 
     def save(self, directory: Path) -> None:
         """Write what ``fit`` learned into ``directory`` (trainable methods)."""

@@ -5,12 +5,21 @@ with the paper's per-system settings (Appendix B): delay embedding of dimension 
 and lag ``tau`` of the highest-variance channel, each embedded point's nearest neighbour
 outside a temporal exclusion window of ``min_tsep`` steps, the mean log distance of
 neighbour pairs followed for ``tlen`` steps, and the least-squares slope of that curve
-against time. At the benchmark's L = 1000 the estimate is biased low (the paper's
+against time, fitted over every tracked step k = 0 .. tlen - 1 (k dt from 0 to
+(tlen - 1) dt: the whole curve, its early rise and its saturation alike, as the paper's
+code fits it). At the benchmark's L = 1000 the estimate is biased low (the paper's
 finite-sample Lorenz value is 0.573 against the asymptotic 0.906); on long trajectories
 it recovers the exponent.
+
+The paper's text averages the estimate over three non-overlapping windows of the
+trajectory (``windows=3``); at L = 1000 a window is 333 samples, too few for the Rossler
+and Rabinovich-Fabrikant settings (min_tsep + tlen of 600 and 200 samples), so the
+benchmark's own figures use the whole trajectory (``windows=1``).
 """
 
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 
@@ -63,13 +72,37 @@ def divergence_curve(series: np.ndarray, settings: LyapunovSettings) -> np.ndarr
     return curve
 
 
-def max_lyapunov(states: np.ndarray, dt: float, settings: LyapunovSettings) -> float:
+class LyapunovSpacingWarning(UserWarning):
+    """The estimator was handed a sample spacing other than the one its settings count in."""
+
+
+def max_lyapunov(states: np.ndarray, dt: float, settings: LyapunovSettings, windows: int = 1) -> float:
     """Rosenstein MLE of a trajectory ``states`` (L, D) sampled every ``dt``.
 
     Uses the highest-variance channel (as the paper's code does). Returns NaN for a
     trajectory whose samples are constant or non-finite, where no exponent is defined.
+    ``windows`` > 1 is the mean of the estimates on that many non-overlapping windows (the
+    paper's text); a window too short for the settings is a ValueError. A ``dt`` other
+    than ``settings.dt`` warns: the settings' lags and lengths are counted in samples of
+    that spacing, so another spacing changes what they mean.
     """
+    if abs(dt - settings.dt) > 1e-9 * settings.dt:
+        warnings.warn(
+            f"max_lyapunov got dt = {dt:g} but its settings count steps of {settings.dt:g}; "
+            "the embedding lag and fit length change meaning",
+            LyapunovSpacingWarning,
+            stacklevel=2,
+        )
     states = np.asarray(states, dtype=float)
+    if windows > 1:
+        size = len(states) // windows
+        estimates = [_mle(states[w * size : (w + 1) * size], dt, settings) for w in range(windows)]
+        finite = [e for e in estimates if np.isfinite(e)]
+        return float(np.mean(finite)) if finite else float("nan")
+    return _mle(states, dt, settings)
+
+
+def _mle(states: np.ndarray, dt: float, settings: LyapunovSettings) -> float:
     if not np.all(np.isfinite(states)):
         return float("nan")
     channel = states[:, int(np.argmax(states.var(axis=0)))]

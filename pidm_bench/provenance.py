@@ -78,9 +78,12 @@ def device_info(device: str) -> dict[str, Any]:
 
 
 def base_provenance() -> dict[str, Any]:
+    commit = git_commit()
     return {
         "suite_version": __version__,
-        "git_commit": git_commit(),
+        "git_commit": commit,
+        # only a clean tree's records can be reproduced from their commit
+        "tree_clean": None if commit == "unknown" else not commit.endswith("-dirty"),
         "libraries": library_versions(),
         "machine": machine_info(),
     }

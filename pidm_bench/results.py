@@ -255,6 +255,16 @@ def _on_frozen_data(record: dict[str, Any], frozen: dict[tuple[str, str, str], s
     return expected is None or used is None or used == expected
 
 
+def tree_clean(record: dict[str, Any]) -> bool | None:
+    """Whether the record was made from a committed tree (records before the field existed:
+    read from the ``-dirty`` suffix of their commit); None where the commit is unknown."""
+    provenance = record.get("provenance") or {}
+    if provenance.get("tree_clean") is not None:
+        return bool(provenance["tree_clean"])
+    commit = str(provenance.get("git_commit") or "unknown")
+    return None if commit == "unknown" else not commit.endswith("-dirty")
+
+
 def records_frame(records: list[dict]) -> pd.DataFrame:
     """Flatten records into one row per trial attempt (metrics as columns) for aggregation."""
     rows = []
@@ -282,5 +292,6 @@ def records_frame(records: list[dict]) -> pd.DataFrame:
             for k, v in ((r.get("metrics") or {}).get(group) or {}).items():
                 row[f"m.{group}.{k}"] = v
         row.update({f"t.{k}": v for k, v in (r.get("timing") or {}).items()})
+        row["tree_clean"] = tree_clean(r)
         rows.append(row)
     return pd.DataFrame(rows)

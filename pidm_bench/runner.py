@@ -221,6 +221,9 @@ class _ConditionRun:
                     "reconstruct_seconds": round(seconds, 4),
                     "fit_seconds": self.fit_info.get("fit_seconds"),
                     "fit_cached": self.fit_info.get("cached"),
+                    "parameters": self.fit_info.get("parameters"),
+                    # the method's worker's peak resident memory so far (None in-process)
+                    "peak_memory_mb": self.host.facts.get("peak_memory_mb"),
                 },
                 "provenance": {
                     **self.base["provenance"],

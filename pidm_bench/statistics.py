@@ -97,3 +97,88 @@ def significance_label(p: float) -> str:
     if p < 0.05:
         return f"p={p:.3f}"
     return "n.s."
+
+
+def ddof1_std(std_ddof0: float, n: int) -> float:
+    """A published population std (ddof 0, the paper's main table) as the sample std
+    (ddof 1) every test here expects: times sqrt(n / (n - 1))."""
+    return float(std_ddof0 * np.sqrt(n / (n - 1)))
+
+
+@dataclass(frozen=True)
+class Equivalence:
+    """Two one-sided Welch tests (TOST) of |ours - published| < ``margin`` x published, and
+    the 95% CI of the ratio ours / published (log scale, delta method). ``equivalent`` is
+    the claim "agrees within the margin" at level 0.05; a non-significant difference is
+    not equivalence."""
+
+    ratio: float
+    ratio_low: float
+    ratio_high: float
+    p_tost: float
+    margin: float
+
+    @property
+    def equivalent(self) -> bool:
+        return bool(np.isfinite(self.p_tost) and self.p_tost < 0.05)
+
+
+def equivalence_from_summary(
+    mean_a: float, std_a: float, n_a: int, mean_b: float, std_b: float, n_b: int, margin: float = 0.25
+) -> Equivalence:
+    """TOST and ratio CI of sample A (ours) against B (a published mean, std ddof 1, n)."""
+    nan = float("nan")
+    values = np.array([mean_a, std_a, mean_b, std_b], dtype=float)
+    if min(n_a, n_b) < 2 or not np.all(np.isfinite(values)) or mean_a <= 0 or mean_b <= 0:
+        return Equivalence(nan, nan, nan, nan, margin)
+    va, vb = std_a**2 / n_a, std_b**2 / n_b
+    se = np.sqrt(va + vb)
+    dof = (va + vb) ** 2 / (va**2 / (n_a - 1) + vb**2 / (n_b - 1)) if se > 0 else np.inf
+    delta = margin * mean_b
+    diff = mean_a - mean_b
+    if se == 0:
+        p = 0.0 if abs(diff) < delta else 1.0
+    else:
+        p_low = stats.t.sf((diff + delta) / se, dof)  # H0: diff <= -delta
+        p_high = stats.t.cdf((diff - delta) / se, dof)  # H0: diff >= +delta
+        p = float(max(p_low, p_high))
+    log_se = np.sqrt(va / mean_a**2 + vb / mean_b**2)
+    ratio = mean_a / mean_b
+    z = stats.norm.ppf(0.975)
+    return Equivalence(
+        float(ratio), float(ratio * np.exp(-z * log_se)), float(ratio * np.exp(z * log_se)), p, margin
+    )
+
+
+def paired_ratio(
+    a: np.ndarray, b: np.ndarray, resamples: int = 9999, seed: int = 0
+) -> tuple[float, float, float]:
+    """mean(a) / mean(b) over paired trials and its 95% bootstrap CI (trials resampled
+    together; BCa, percentile where BCa is undefined): the effect size of "A's error is r
+    times B's"."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    keep = np.isfinite(a) & np.isfinite(b)
+    a, b = a[keep], b[keep]
+    nan = float("nan")
+    if len(a) < 2 or np.mean(b) <= 0:
+        return nan, nan, nan
+
+    def ratio(x: np.ndarray, y: np.ndarray, axis: int = -1) -> np.ndarray:
+        return np.mean(x, axis=axis) / np.mean(y, axis=axis)
+
+    point = float(np.mean(a) / np.mean(b))
+    if np.ptp(a / np.where(b == 0, np.nan, b)) == 0:
+        return point, point, point
+    for method in ("BCa", "percentile"):
+        ci = stats.bootstrap(
+            (a, b),
+            ratio,
+            paired=True,
+            vectorized=True,
+            n_resamples=resamples,
+            method=method,
+            random_state=np.random.default_rng(seed),
+        ).confidence_interval
+        if np.isfinite(ci.low) and np.isfinite(ci.high):
+            return point, float(ci.low), float(ci.high)
+    return point, nan, nan

@@ -6,6 +6,7 @@ from __future__ import annotations
 import gzip
 import json
 import os
+import shutil
 import subprocess
 import sys
 import venv
@@ -192,6 +193,8 @@ def test_dask_workers_fit_and_score_like_a_local_run(results_dir, tmp_path):
 
 
 def test_the_wheel_runs_from_any_folder_without_a_top_level_methods_package(tmp_path):
+    source = tmp_path / "source"  # a copy: building in place would leave build/ in the checkout
+    shutil.copytree(ROOT, source, ignore=shutil.ignore_patterns(".git", ".cache", "leaderboard", "build", "*.egg-info"))
     wheels = tmp_path / "wheels"
     subprocess.run(
         [
@@ -204,7 +207,7 @@ def test_the_wheel_runs_from_any_folder_without_a_top_level_methods_package(tmp_
             "--no-build-isolation",
             "-w",
             str(wheels),
-            str(ROOT),
+            str(source),
         ],
         check=True,
     )

@@ -225,7 +225,7 @@ class WorkerHost:
         except ProtocolError as exc:
             self._kill()
             raise MethodFailure(f"the method's worker sent a malformed answer to {what}: {exc}") from None
-        self.facts = {k: reply.get(k) for k in ("guard_hits", "torch_loaded") if k in reply}
+        self.facts = {k: reply.get(k) for k in ("guard_hits", "torch_loaded", "peak_memory_mb") if k in reply}
         if not reply.get("ok"):
             message = str(reply.get("error", "no reason given"))
             if reply.get("kind") == "config":  # the user's to fix: the run stops with one line

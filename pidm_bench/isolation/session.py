@@ -142,6 +142,8 @@ class MethodSession:
 
     def fit(self, progress: bool = True, retrain: bool = False) -> dict[str, Any]:
         self.fit_info = fit_or_load(self.method, self.request.system, self.request.device, progress, retrain)
+        count = self.method.parameter_count()
+        self.fit_info["parameters"] = None if count is None else int(count)
         return self.fit_info
 
     def own_batch(self, batch: ObservationBatch) -> ObservationBatch:

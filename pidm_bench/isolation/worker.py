@@ -12,6 +12,7 @@ killer) ends it, and the harness reports that as the cause.
 from __future__ import annotations
 
 import os
+import resource
 import signal
 import sys
 import traceback
@@ -51,7 +52,7 @@ class Server:
                 return {"ok": False, "kind": "protocol", "error": f"{op!r} before a method was loaded"}, {}
             if op == "fit":
                 progress, retrain = bool(header.get("progress", True)), bool(header.get("retrain", False))
-                return {"ok": True, "fit_info": self.session.fit(progress, retrain)}, {}
+                return {"ok": True, "fit_info": self.session.fit(progress, retrain), **self._facts()}, {}
             if op == "reconstruct":
                 batch = s.batch_from_message(header, arrays, self.session.system)
                 reply, out = s.reconstruction_message(self.session.reconstruct(batch))
@@ -68,7 +69,12 @@ class Server:
             return {"ok": False, "kind": "method", "error": error_text(exc), **self._facts()}, {}
 
     def _facts(self) -> dict[str, Any]:
-        return {"guard_hits": sorted(set(self.hits)), "torch_loaded": "torch" in sys.modules}
+        return {
+            "guard_hits": sorted(set(self.hits)),
+            "torch_loaded": "torch" in sys.modules,
+            # the worker holds one method: its peak resident memory is the method's (MB)
+            "peak_memory_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+        }
 
 
 def main() -> None:

@@ -25,12 +25,14 @@ class SolverSettings:
 @dataclass(frozen=True)
 class LyapunovSettings:
     """Rosenstein estimator settings (paper App. B): embedding dimension ``m``, lag
-    ``tau`` in steps, temporal exclusion ``min_tsep`` in steps, and ``tlen`` tracked steps."""
+    ``tau`` in steps, temporal exclusion ``min_tsep`` in steps, and ``tlen`` tracked steps,
+    all counted in samples ``dt`` apart (the benchmark's 0.05)."""
 
     m: int
     tau: int
     min_tsep: int
     tlen: int
+    dt: float = 0.05
 
 
 @dataclass(frozen=True)
