@@ -225,7 +225,7 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
     from pidm_bench.render.leaderboard import write_leaderboard
 
     out = writable_dir(Path(args.out), "--out")
-    paths = write_leaderboard(_results_in(args), args.profile, out, args.reference)
+    paths = write_leaderboard(_results_in(args), args.profile, out, args.reference, args.require_clean)
     paths.append(write_index(Path(args.out)))
     print("\n".join(str(p) for p in paths))
     return 0
@@ -234,7 +234,8 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
 def cmd_tables(args: argparse.Namespace) -> int:
     from pidm_bench.render.tables import write_tables
 
-    paths = write_tables(_results_in(args), args.profile, writable_dir(Path(args.out), "--out"))
+    out = writable_dir(Path(args.out), "--out")
+    paths = write_tables(_results_in(args), args.profile, out, args.require_clean)
     paths.append(write_index(Path(args.out)))
     print("\n".join(str(p) for p in paths))
     return 0
@@ -243,7 +244,8 @@ def cmd_tables(args: argparse.Namespace) -> int:
 def cmd_compare_paper(args: argparse.Namespace) -> int:
     from pidm_bench.render.reproduction import write_reproduction
 
-    paths = write_reproduction(_results_in(args), args.profile, writable_dir(Path(args.out), "--out"))
+    out = writable_dir(Path(args.out), "--out")
+    paths = write_reproduction(_results_in(args), args.profile, out, args.require_clean)
     paths.append(write_index(Path(args.out)))
     print("\n".join(str(p) for p in paths))
     return 0
@@ -283,6 +285,17 @@ def cmd_checkpoints(args: argparse.Namespace) -> int:
     else:
         rows = shipped_rows(args.profile)
     print(tabulate(rows, headers="keys", tablefmt="github"))
+    return 0
+
+
+def cmd_dynamics(args: argparse.Namespace) -> int:
+    from pidm_bench.dynamics import write_dynamics_cards
+
+    systems = list(SYSTEM_NAMES) if args.system == "all" else args.system.split(",")
+    for name in systems:
+        get_system(name)
+    paths = write_dynamics_cards(writable_dir(Path(args.out), "--out"), systems)
+    print("\n".join(str(p) for p in paths))
     return 0
 
 
@@ -398,6 +411,11 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--results", default=str(DEFAULT_RESULTS))
         p.add_argument("--profile", default=DEFAULT_PROFILE, choices=PROFILES)
         p.add_argument("--out", default="leaderboard")
+        p.add_argument(
+            "--require-clean",
+            action="store_true",
+            help="refuse records made from a tree with uncommitted changes (the official render)",
+        )
         if name == "leaderboard":
             p.add_argument("--reference", default="pidm-dp", help="method the Wilcoxon tests compare against")
         p.set_defaults(func=func)
@@ -421,6 +439,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--system", default="all")
     p.add_argument("--profile", default=DEFAULT_PROFILE, choices=PROFILES)
     p.set_defaults(func=cmd_checkpoints)
+
+    p = sub.add_parser(
+        "dynamics", help="dynamics cards: Lyapunov spectra (QR method) and regimes of every test trajectory"
+    )
+    p.add_argument("--system", default="all")
+    p.add_argument("--out", default="leaderboard", help="cards go to OUT/dynamics/<system>.{json,md}")
+    p.set_defaults(func=cmd_dynamics)
 
     p = sub.add_parser("check-plugin", help="conformance check of a method")
     p.add_argument("method")
