@@ -1,18 +1,52 @@
 #!/usr/bin/env bash
 # The official leaderboard run: every built-in method at the cpu profile on all 10
-# conditions (N = 30), the lambda ablation (N = 5 ID), then the rendered leaderboard,
-# the paper's tables and the reproduction report. Finished trials are skipped, so this resumes where it stopped.
+# conditions (N = 30), sandboxed, with the reconstructions saved; the lambda ablation
+# (N = 5 ID); the dynamics cards; then the leaderboard, the paper's tables and the
+# reproduction report, refusing records made from an uncommitted tree. Finished trials are
+# skipped, so this resumes where it stopped. It prints its wall time and, per method, the
+# wall time and the CPU time of its processes (core-minutes).
 # Usage: bash leaderboard/reproduce.sh [METHOD ...]   (default: all built-ins)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 methods=("$@")
-[ ${#methods[@]} -gt 0 ] || methods=(linear-interp cubic-spline enkf enkf-aug enks esn gru-ode csdi pidm-dp pure-ai ddpm-prior)
+[ ${#methods[@]} -gt 0 ] || methods=(linear-interp cubic-spline enkf enkf-aug enks enks-aug esn gru-ode csdi pidm-dp pure-ai ddpm-prior)
+
+# CPU seconds (user + system) of every child process that has finished so far: bash's
+# `times` prints them on its second line as "XmY.YYYs XmY.YYYs".
+child_cpu() { times | tail -n 1 | awk '{ split($1, u, /[ms]/); split($2, s, /[ms]/); print 60 * u[1] + u[2] + 60 * s[1] + s[2] }'; }
+now() { date +%s.%N; }
+
+start=$(now)
+rows=()
+failed=()
+step() {  # step LABEL COMMAND...: run it, time it, remember a failure and go on
+  local label=$1; shift
+  local t0 c0 t1 c1
+  t0=$(now); c0=$(child_cpu)
+  "$@" || failed+=("$label")
+  t1=$(now); c1=$(child_cpu)
+  rows+=("$(awk -v l="$label" -v w0="$t0" -v w1="$t1" -v c0="$c0" -v c1="$c1" \
+    'BEGIN { printf "| %-13s | %10.1f | %14.1f |", l, (w1 - w0) / 60, (c1 - c0) / 60 }')")
+}
+
 for m in "${methods[@]}"; do
-  pidm-bench run --method "$m" --system all --split all --trials 30 --profile cpu \
-    --results leaderboard/results --sandbox --quiet
+  step "$m" pidm-bench run --method "$m" --system all --split all --trials 30 --profile cpu \
+    --results leaderboard/results --sandbox --save-reconstructions --workers 2 --quiet
 done
-pidm-bench ablation --method pidm-dp --lambdas 0,0.5,1,2,5 --system all --split id --trials 5 \
-  --profile cpu --results leaderboard/results --out leaderboard --sandbox --quiet
-pidm-bench leaderboard --results leaderboard/results --out leaderboard --reference pidm-dp
-pidm-bench tables --results leaderboard/results --out leaderboard
-pidm-bench compare-paper --results leaderboard/results --out leaderboard
+step ablation pidm-bench ablation --method pidm-dp --lambdas 0,0.5,1,2,5 --system all --split id --trials 5 \
+  --profile cpu --results leaderboard/results --out leaderboard --sandbox --workers 2 --quiet
+step dynamics pidm-bench dynamics --out leaderboard
+step render bash -c 'pidm-bench leaderboard --results leaderboard/results --out leaderboard --reference pidm-dp --require-clean \
+  && pidm-bench tables --results leaderboard/results --out leaderboard --require-clean \
+  && pidm-bench compare-paper --results leaderboard/results --out leaderboard --require-clean'
+
+echo
+echo "| step          | wall (min) | CPU (core-min) |"
+echo "|---------------|-----------:|---------------:|"
+printf '%s\n' "${rows[@]}"
+awk -v w0="$start" -v w1="$(now)" -v c="$(child_cpu)" -v n="$(nproc)" \
+  'BEGIN { printf "total: %.1f min wall on %d cores, %.1f core-min of CPU\n", (w1 - w0) / 60, n, c / 60 }'
+if [ ${#failed[@]} -gt 0 ]; then
+  echo "steps with failures: ${failed[*]} (their records say why; rerun to retry)" >&2
+  exit 1
+fi

@@ -183,7 +183,7 @@ def results_of(spec: RunSpec) -> pd.DataFrame:
 
     records = [
         r
-        for r in load_records(spec.results_dir, spec.profile)
+        for r in load_records(spec.results_dir, spec.profile, spec.protocol)
         if r["method"] == spec.name
         and r["system"] in spec.systems
         and r["split"] in spec.splits

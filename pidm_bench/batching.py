@@ -34,6 +34,10 @@ def make_batch(ts: TestSet, indices: Sequence[int], oracle: bool = False) -> Obs
         normalisation=ts.normalisation,
         seeds=np.array([method_seed(s) for s in ts.observation_seeds[idx]], dtype=np.int64),
         true_params=ts.params[idx].copy() if oracle else None,
+        channels=None if ts.channels is None else ts.channels.copy(),
+        obs_times=None if ts.obs_times is None else ts.obs_times[idx].copy(),
+        obs_y=None if ts.obs_y is None else ts.obs_y[idx].copy(),
+        obs_y_norm=None if ts.obs_y_norm is None else ts.obs_y_norm[idx].copy(),
     )
 
 

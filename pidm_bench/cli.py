@@ -14,7 +14,7 @@ from pidm_bench import __version__
 from pidm_bench.api import run_spec, writable_dir
 from pidm_bench.checkpoint_export import OFFICIAL_LEARNED
 from pidm_bench.conformance import DEFAULT_TIMEOUT_S
-from pidm_bench.data.protocols import DEFAULT_PROTOCOL
+from pidm_bench.data.protocols import DEFAULT_PROTOCOL, GRIDS
 from pidm_bench.data.splits import SPLITS
 from pidm_bench.errors import BenchError
 from pidm_bench.interface import DEFAULT_PROFILE, PROFILES
@@ -51,6 +51,7 @@ _TRIALS = _bounded(int, 1, f"a number of trials from 1 to {SPLITS['id'].size}", 
 _POSITIVE_INT = _bounded(int, 1, "a whole number >= 1")
 _COUNT = _bounded(int, 0, "a whole number >= 0")
 _SECONDS = _bounded(float, 1e-3, "a number of seconds > 0")
+DEFAULT_SWEEP_TRIALS = 10
 
 
 def _device(text: str) -> str:
@@ -99,8 +100,10 @@ def cmd_datasets(args: argparse.Namespace) -> int:
             get_system(name)
         for line in build.build(systems, workers=args.workers, refreeze=args.refreeze):
             print(line)
+    elif args.action == "freeze-protocols":
+        print(build.freeze_protocols())
     elif args.action == "verify":
-        problems = build.verify()
+        problems = build.verify() + (build.verify_protocols() if args.protocols else [])
         for line in problems:
             print(line)
         if problems:
@@ -191,6 +194,22 @@ def _report(counts: dict, where: Path) -> int:
             file=sys.stderr,
         )
         return 1
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from pidm_bench.sweep import sweep
+
+    options = {k: v for k, v in _run_options(args).items() if k not in ("splits", "protocol", "trials")}
+    by_protocol = sweep(args.method, args.grid, args.trials or DEFAULT_SWEEP_TRIALS, args.workers, **options)
+    counts = {f"{system} {protocol}": c for protocol, per in by_protocol.items() for system, c in per.items()}
+    return _report(counts, Path(args.results) / args.profile / args.method)
+
+
+def cmd_protocols(args: argparse.Namespace) -> int:
+    from pidm_bench.sweep import protocol_rows
+
+    print(tabulate(protocol_rows(), headers="keys", tablefmt="github"))
     return 0
 
 
@@ -318,7 +337,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("datasets", help="build, verify or describe the frozen datasets")
-    p.add_argument("action", choices=["build", "verify", "info"])
+    p.add_argument("action", choices=["build", "verify", "info", "freeze-protocols"])
+    p.add_argument(
+        "--protocols", action="store_true", help="verify: also the derived test sets of the sweep grids"
+    )
     p.add_argument("--system", default="all", help="a system, a comma list, or all")
     p.add_argument("--workers", type=_POSITIVE_INT, default=2, help="processes for generation")
     p.add_argument(
@@ -395,6 +417,14 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", help="run a method on the frozen trials")
     run_options(p)
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("sweep", help="a method on a grid of observation protocols (ID trials, N = 10)")
+    run_options(p)
+    p.add_argument("--grid", choices=list(GRIDS), default="all", help="which protocols (default all)")
+    p.set_defaults(func=cmd_sweep, split="id")
+
+    p = sub.add_parser("protocols", help="the named observation protocols and what each observes")
+    p.set_defaults(func=cmd_protocols)
 
     p = sub.add_parser("ablation", help="the lambda_base sweep (N = 5 ID trials, as the paper)")
     run_options(p)

@@ -46,6 +46,10 @@ class Capabilities:
     * ``oracle``: needs the true parameters (handed over in ``ObservationBatch.true_params``).
     * ``needs_torch``: imports torch (listing the method never does).
     * ``trainable``: ``fit`` learns something worth caching (``save``/``load`` implemented).
+    * ``partial_observation``: handles a batch whose ``channels`` leave some state channels
+      unobserved (protocols ``*-partial``); a method without it is not run on them.
+    * ``irregular_times``: uses observations off the sample grid (``obs_times``; protocols
+      ``*-irregular``); a method without it is not run on them.
     """
 
     estimates_parameters: bool = False
@@ -53,6 +57,15 @@ class Capabilities:
     oracle: bool = False
     needs_torch: bool = False
     trainable: bool = False
+    partial_observation: bool = False
+    irregular_times: bool = False
+
+    def supports(self, protocol_kind: str) -> bool:
+        """Whether a method with these capabilities runs on protocols of ``protocol_kind``
+        ('full', 'partial' or 'irregular')."""
+        return {"full": True, "partial": self.partial_observation, "irregular": self.irregular_times}[
+            protocol_kind
+        ]
 
     def labels(self) -> list[str]:
         return [k.replace("_", "-") for k, v in vars(self).items() if v]
@@ -69,6 +82,11 @@ class ObservationBatch:
     ``dt``). ``seeds`` (B,) are per-trial seeds for the method's own randomness, so a
     trial's result does not depend on which other trials share its batch.
     ``true_params`` (B, P) is set only for methods that declare ``oracle``.
+
+    Beyond the paper's protocol: ``channels`` (D,) bool marks the observed state channels
+    (None: all; an unobserved channel is NaN in ``y`` everywhere); with off-grid times the
+    grid fields observe nothing and ``obs_times`` (B, K) holds each trial's observation
+    times with ``obs_y`` / ``obs_y_norm`` (B, K, D) the observations there, NaN-padded.
     """
 
     system: System
@@ -81,6 +99,10 @@ class ObservationBatch:
     normalisation: Normalisation
     seeds: np.ndarray
     true_params: np.ndarray | None = None
+    channels: np.ndarray | None = None
+    obs_times: np.ndarray | None = None
+    obs_y: np.ndarray | None = None
+    obs_y_norm: np.ndarray | None = None
 
     @property
     def dt(self) -> float:
@@ -100,6 +122,10 @@ class ObservationBatch:
             normalisation=self.normalisation,
             seeds=self.seeds[idx],
             true_params=None if self.true_params is None else self.true_params[idx],
+            channels=self.channels,
+            obs_times=None if self.obs_times is None else self.obs_times[idx],
+            obs_y=None if self.obs_y is None else self.obs_y[idx],
+            obs_y_norm=None if self.obs_y_norm is None else self.obs_y_norm[idx],
         )
 
     def __len__(self) -> int:

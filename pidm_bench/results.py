@@ -24,6 +24,7 @@ import pandas as pd
 from filelock import FileLock
 
 from pidm_bench.arrays import json_default
+from pidm_bench.data.protocols import DEFAULT_PROTOCOL
 from pidm_bench.record_schema import validate_record
 
 DEFAULT_RESULTS = Path("results")
@@ -60,8 +61,13 @@ def trial_key(record: dict[str, Any]) -> tuple:
     )
 
 
-def results_file(results_dir: Path, profile: str, method: str, system: str, split: str) -> Path:
-    return Path(results_dir) / profile / method / f"{system}-{split}.jsonl"
+def results_file(
+    results_dir: Path, profile: str, method: str, system: str, split: str, protocol: str = DEFAULT_PROTOCOL
+) -> Path:
+    """The records of one condition: ``<system>-<split>.jsonl`` under the paper's protocol,
+    ``<system>-<split>@<protocol>.jsonl`` under another (a sweep's)."""
+    suffix = "" if protocol == DEFAULT_PROTOCOL else f"@{protocol}"
+    return Path(results_dir) / profile / method / f"{system}-{split}{suffix}.jsonl"
 
 
 @dataclass
@@ -203,18 +209,21 @@ def dedupe(records: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], int]:
     return kept, len(records) - len(kept)
 
 
-def load_records(results_dir: Path = DEFAULT_RESULTS, profile: str | None = None) -> Records:
-    """Every valid record under ``results_dir`` (one profile, or all) made on the frozen
-    test files. What is left out (invalid lines, duplicates, records of the default
-    protocol whose test file's sha256 is not the manifest's) is warned about and counted
-    on the returned ``Records``."""
+def load_records(
+    results_dir: Path = DEFAULT_RESULTS, profile: str | None = None, protocol: str | None = DEFAULT_PROTOCOL
+) -> Records:
+    """Every valid record under ``results_dir`` (one profile, or all) of ``protocol`` (the
+    paper's by default, so a sweep's records never enter the leaderboard; None: every
+    protocol) made on the frozen test files. What is left out (invalid lines, duplicates,
+    records of the default protocol whose test file's sha256 is not the manifest's) is
+    warned about and counted on the returned ``Records``."""
     root = Path(results_dir)
     pattern = f"{profile}/*/*.jsonl" if profile else "*/*/*.jsonl"
     records: list[dict] = []
     invalid: list[str] = []
     for path in sorted(root.glob(pattern)):
         scan = scan_file(path)
-        records += scan.records
+        records += [r for r in scan.records if protocol is None or r["protocol"] == protocol]
         invalid += scan.problems
     warn_invalid(invalid, root)
     records, duplicates = dedupe(records)

@@ -20,7 +20,7 @@ import sys
 import time
 from collections import Counter
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +31,7 @@ from tqdm.auto import tqdm
 from pidm_bench.batching import make_batch
 from pidm_bench.data.api import load_test_set
 from pidm_bench.data.paths import CACHE_ENV, DATASETS_ENV
-from pidm_bench.data.protocols import DEFAULT_PROTOCOL
+from pidm_bench.data.protocols import DEFAULT_PROTOCOL, get_protocol
 from pidm_bench.data.splits import TEST_SPLITS
 from pidm_bench.data.store import TestSet
 from pidm_bench.interface import DEFAULT_PROFILE, Reconstruction
@@ -249,6 +249,7 @@ class _ConditionRun:
                 self.ts.params[i],
                 self.scale,
                 self.mle_truth(i),
+                self.ts.channels,
             )
             if diagnostics.get("diverged"):
                 status = "diverged"
@@ -345,16 +346,20 @@ def _adopt_paths(spec: RunSpec) -> None:
             os.environ[variable] = value
 
 
-def run_system(spec: RunSpec, system: str) -> dict[str, Any]:
-    """Run ``spec`` on one system (every split). Returns counts by status. Never raises for
-    a method's failure (that is recorded per trial); a configuration the method rejects
-    is a ConfigError."""
+def run_system(spec: RunSpec, system: str, protocols: list[str] | None = None) -> dict[str, Any]:
+    """Run ``spec`` on one system (every split), under ``spec.protocol`` or, given
+    ``protocols``, under each of them in turn with one method host (a sweep: the method is
+    loaded and fitted once). Returns counts by status (by protocol, given ``protocols``).
+    Never raises for a method's failure (that is recorded per trial); a configuration the
+    method rejects is a ConfigError."""
     _adopt_paths(spec)
     sys_ = get_system(system)
     request = LoadRequest(spec.method, spec.profile, system, spec.overrides, spec.device)
     host = make_host(request, spec.isolation, [spec.results_dir], cls=spec.method_class)
     try:
-        return _run_on_host(spec, sys_.name, host)
+        if protocols is None:
+            return _run_on_host(spec, sys_.name, host)
+        return {p: _run_on_host(replace(spec, protocol=p), sys_.name, host) for p in protocols}
     finally:
         host.close()
 
@@ -380,7 +385,9 @@ def _run_on_host(spec: RunSpec, system: str, host: Any) -> dict[str, Any]:
     }
     test_sets = {split: load_test_set(system, split, spec.protocol) for split in spec.splits}
     files = {
-        split: ResultsFile(results_file(spec.results_dir, spec.profile, spec.name, system, split))
+        split: ResultsFile(
+            results_file(spec.results_dir, spec.profile, spec.name, system, split, spec.protocol)
+        )
         for split in spec.splits
     }
 
@@ -389,6 +396,16 @@ def _run_on_host(spec: RunSpec, system: str, host: Any) -> dict[str, Any]:
         return pending_trials(files[split], spec, chash, ts, len(ts) if spec.trials is None else spec.trials)
 
     counts: Counter = Counter()
+    kind = get_protocol(spec.protocol).kind
+    if description is not None and not description.caps.supports(kind):
+        need = {"partial": "partial_observation", "irregular": "irregular_times"}[kind]
+        print(
+            f"pidm-bench: {spec.name} skipped on {system} {spec.protocol}: it does not declare "
+            f"{need} (set Capabilities({need}=True) when it handles such observations)",
+            file=sys.stderr,
+        )
+        counts["unsupported"] = sum(min(spec.trials or len(ts), len(ts)) for ts in test_sets.values())
+        return dict(counts)
     if not any(plan(split)[0] for split in spec.splits):
         counts["skipped"] = sum(min(spec.trials or len(ts), len(ts)) for ts in test_sets.values())
         return dict(counts)
@@ -426,18 +443,21 @@ def _init_worker(threads: int) -> None:
     os.environ.setdefault("OMP_NUM_THREADS", str(threads))
 
 
-def run(spec: RunSpec, executor: Executor | None = None, workers: int = 1) -> dict[str, Any]:
-    """Run every system of ``spec``: in this process when ``workers`` is 1 and no executor is
-    given, otherwise one task per system on ``executor`` (default: local processes)."""
+def run(
+    spec: RunSpec, executor: Executor | None = None, workers: int = 1, protocols: list[str] | None = None
+) -> dict[str, Any]:
+    """Run every system of ``spec`` (under each of ``protocols``, if given: see
+    ``run_system``): in this process when ``workers`` is 1 and no executor is given,
+    otherwise one task per system on ``executor`` (default: local processes)."""
     if executor is None and workers <= 1:
-        return {s: run_system(spec, s) for s in spec.systems}
+        return {s: run_system(spec, s, protocols) for s in spec.systems}
     own = executor is None
     if own:
         threads = max(1, (os.cpu_count() or 1) // workers)
         executor = ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(threads,))
     quiet = RunSpec(**{**asdict(spec), "progress": False})
     try:
-        futures = {executor.submit(run_system, quiet, s): s for s in spec.systems}
+        futures = {executor.submit(run_system, quiet, s, protocols): s for s in spec.systems}
         done = {}
         bar = tqdm(total=len(futures), desc=f"{spec.name} systems", disable=not spec.progress, unit="system")
         for future in as_completed(futures):

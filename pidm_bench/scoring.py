@@ -58,8 +58,11 @@ def score_trial(
     p: np.ndarray,
     scale: np.ndarray,
     mle_truth: float,
+    channels: np.ndarray | None = None,
 ) -> tuple[str, dict[str, Any]]:
-    """Status ('ok' or 'diverged') and every metric of one trial."""
+    """Status ('ok' or 'diverged') and every metric of one trial; with ``channels`` (a
+    partial-observation protocol) also the RMSE of the observed and the unobserved channels
+    apart."""
     x_hat = np.asarray(x_hat, dtype=float)
     diverged = metrics.is_diverged(x_hat, system.amplitude_bound)
     with np.errstate(all="ignore"):
@@ -73,6 +76,9 @@ def score_trial(
             "mle_truth": mle_truth,
             "mle_reconstruction": float("nan") if diverged else max_lyapunov(x_hat, dt, system.lyapunov),
         }
+        if channels is not None:
+            out["rmse_observed_channels"] = metrics.rmse(x_hat[:, channels], x[:, channels])
+            out["rmse_unobserved_channels"] = metrics.rmse(x_hat[:, ~channels], x[:, ~channels])
     midpoint = system.midpoint_params()
     out["mape_midpoint"] = dict(zip(system.param_names, metrics.mape(midpoint, p).tolist(), strict=True))
     if p_hat is not None:

@@ -157,7 +157,9 @@ def merge(path: Path, target: Path) -> int:
     written = 0
     by_file: dict[Path, list[dict]] = defaultdict(list)
     for r in records:
-        by_file[results_file(target, r["profile"], r["method"], r["system"], r["split"])].append(r)
+        by_file[
+            results_file(target, r["profile"], r["method"], r["system"], r["split"], r["protocol"])
+        ].append(r)
     for file, items in by_file.items():
         rf = ResultsFile(file)
         with rf.lock:

@@ -182,10 +182,11 @@ def test_tex_source(tex_files: list[Path]) -> None:
             assert depth >= 0, f"{path.name}: unbalanced braces"
         assert depth == 0, f"{path.name}: unbalanced braces"
         assert bare.count("$") % 2 == 0, f"{path.name}: unbalanced math"
+        # a table is labelled tab:<stem>, each table of a document tab:<stem>-<section>
+        assert re.search(rf"\\label{{tab:{re.escape(path.stem)}(-[\w.:-]+)?}}", source), f"{path.name}: no label"
         for part in (
             r"\begin{table}",
             r"\caption{",
-            rf"\label{{tab:{path.stem}}}",
             r"\toprule",
             r"\midrule",
             r"\bottomrule",
@@ -221,6 +222,6 @@ def test_tex_compiles(tex_files: list[Path], tmp_path: Path) -> None:
         # line, and a generated .pk font is a bitmap (Type 3) font in the PDF: all three compile.
         problems = [w for w in ("Missing character", "Overfull \\hbox") if w in log]
         problems += re.findall(r"[\w.-]+\.\d+pk", log.replace("\n", ""))
-        if run.returncode != 0 or problems or f"\\newlabel{{tab:{path.stem}}}" not in aux:
+        if run.returncode != 0 or problems or f"\\newlabel{{tab:{path.stem}" not in aux:
             failures.append(f"{path.name}: rc {run.returncode} {problems}\n{run.stdout[-1500:]}")
     assert not failures, "\n\n".join(failures)

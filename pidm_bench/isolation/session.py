@@ -158,7 +158,10 @@ class MethodSession:
             noise_std_norm=float(batch.noise_std_norm),
             normalisation=private_normalisation(batch.normalisation),
             seeds=read_only(batch.seeds),
-            true_params=None if batch.true_params is None else read_only(batch.true_params),
+            **{
+                k: None if getattr(batch, k) is None else read_only(getattr(batch, k))
+                for k in _OPTIONAL_ARRAYS
+            },
         )
 
     def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
@@ -181,6 +184,7 @@ class MethodSession:
 # What crosses the wire for a batch and a reconstruction.
 
 _BATCH_ARRAYS = ("times", "mask", "y", "y_norm", "noise_std", "seeds")
+_OPTIONAL_ARRAYS = ("true_params", "channels", "obs_times", "obs_y", "obs_y_norm")
 
 
 def batch_message(batch: ObservationBatch) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
@@ -190,8 +194,9 @@ def batch_message(batch: ObservationBatch) -> tuple[dict[str, Any], dict[str, np
         "normalisation": batch.normalisation.to_dict(),
     }
     arrays = {k: np.asarray(getattr(batch, k)) for k in _BATCH_ARRAYS}
-    if batch.true_params is not None:
-        arrays["true_params"] = np.asarray(batch.true_params)
+    arrays.update(
+        {k: np.asarray(getattr(batch, k)) for k in _OPTIONAL_ARRAYS if getattr(batch, k) is not None}
+    )
     return header, arrays
 
 
@@ -202,7 +207,7 @@ def batch_from_message(
         system=system,
         normalisation=Normalisation.from_dict(header["normalisation"]),
         noise_std_norm=float(header["noise_std_norm"]),
-        true_params=arrays.get("true_params"),
+        **{k: arrays.get(k) for k in _OPTIONAL_ARRAYS},
         **{k: arrays[k] for k in _BATCH_ARRAYS},
     )
 

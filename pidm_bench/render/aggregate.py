@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 
@@ -10,6 +13,8 @@ from pidm_bench.results import records_frame
 from pidm_bench.statistics import holm, summarise, wilcoxon_paired
 
 SCORE = "m.rmse_paper"  # the paper's rule: NaN -> 999, clipped to 1e6
+# the interpolation floors: a method above the better of them on a condition is broken there
+FLOORS = ("linear-interp", "cubic-spline")
 
 
 def latest(frame: pd.DataFrame) -> pd.DataFrame:
@@ -28,7 +33,9 @@ def latest(frame: pd.DataFrame) -> pd.DataFrame:
 
 def condition_stats(records: list[dict], reference: str | None = None) -> pd.DataFrame:
     """One row per method, system and split: RMSE summary (paper scoring, failed trials at
-    999), divergences, failures, Lyapunov and MAPE means, rank in the condition, and the paired Wilcoxon
+    999), divergences, failures, trials from an uncommitted tree (``dirty``), the better
+    interpolation floor of the condition and whether the method is above it
+    (``below_floor``), Lyapunov and MAPE means, rank in the condition, and the paired Wilcoxon
     p-value against ``reference`` on the trials both have (``p_vs_reference``), with its
     Holm adjustment over the methods of the condition (``p_holm``)."""
     frame = latest(records_frame(records))
@@ -54,12 +61,20 @@ def condition_stats(records: list[dict], reference: str | None = None) -> pd.Dat
             "reconstruct_seconds": _nanmean(g, "t.reconstruct_seconds"),
             "fit_seconds": _nanmean(g, "t.fit_seconds"),
             "errors": "; ".join(sorted(set(g["error"].dropna().astype(str))))[:300],
+            "dirty": int(g["tree_clean"].eq(False).sum()) if "tree_clean" in g else 0,
         }
         for col in [c for c in g.columns if c.startswith("m.mape.") or c.startswith("m.mape_midpoint.")]:
             row[col[2:]] = _nanmean(scored, col)
         rows.append(row)
     stats = pd.DataFrame(rows)
     stats["rank"] = stats.groupby(["system", "split"])["rmse_mean"].rank(method="min")
+    floors = stats[stats["method"].isin(FLOORS)].groupby(["system", "split"])["rmse_mean"].min()
+    stats["floor_rmse"] = [floors.get((r.system, r.split), np.nan) for r in stats.itertuples()]
+    # a method whose mean RMSE is above the better interpolation floor (floors themselves: NaN)
+    stats["below_floor"] = [
+        np.nan if r.method in FLOORS or not np.isfinite(r.floor_rmse) else float(r.rmse_mean > r.floor_rmse)
+        for r in stats.itertuples()
+    ]
     if reference is not None:
         stats["p_vs_reference"] = [
             _paired_p(frame, r.method, reference, r.system, r.split) for r in stats.itertuples()
@@ -101,3 +116,21 @@ def condition_row(stats: pd.DataFrame, method: str, system: str, split: str) -> 
         return None
     hit = stats[(stats.method == method) & (stats.system == system) & (stats.split == split)]
     return None if hit.empty else hit.iloc[0]
+
+
+def load_cards(out_dir: Path) -> dict[str, dict]:
+    """The dynamics cards rendered under ``out_dir`` (``dynamics/<system>.json``), by system."""
+    folder = Path(out_dir) / "dynamics"
+    return (
+        {p.stem: json.loads(p.read_text()) for p in sorted(folder.glob("*.json"))} if folder.is_dir() else {}
+    )
+
+
+def spectral_regimes(cards: dict[str, dict]) -> dict[tuple[str, str, int], str]:
+    """(system, split, trial) -> the regime its Lyapunov spectrum gives (dynamics cards)."""
+    return {
+        (system, split, int(trial)): label
+        for system, card in cards.items()
+        for split, labels in (card.get("labels") or {}).items()
+        for trial, label in labels.items()
+    }

@@ -52,6 +52,7 @@ UNICODE_TO_LATEX = {
     # without cm-super (such as texlive-latex-base) embeds as a bitmap (Type 3) font
     "†": r"$\dagger$",
     "‡": r"$\ddagger$",
+    "▽": r"$\bigtriangledown$",  # below the interpolation floor
     "✗": r"$\times$",
     "×": r"$\times$",
     "—": "---",
@@ -151,8 +152,8 @@ def escape(text: str) -> str:
                 f"no LaTeX for {ch!r} (U+{ord(ch):04X} {unicodedata.name(ch, 'unnamed')}) in {text!r}: "
                 f"add it to UNICODE_TO_LATEX in {__name__}"
             )
-    out = []
-    for prev, piece in zip(["", *pieces[:-1]], pieces, strict=True):
+    out: list[str] = []
+    for prev, piece in zip(["", *pieces], pieces, strict=False):
         # "--" would print an en dash (and "---" an em dash): keep hyphens typed by the caller apart.
         if prev.endswith("-") and piece.startswith("-"):
             out.append("{}")

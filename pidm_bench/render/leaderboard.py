@@ -7,43 +7,58 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pidm_bench.render.aggregate import SCORE, condition_stats, latest
+from pidm_bench.errors import BenchError
+from pidm_bench.render.aggregate import condition_stats
 from pidm_bench.render.formats import MISSING, fmt, mean_std, write_table
-from pidm_bench.results import load_records, records_frame
+from pidm_bench.results import Records, load_records, tree_clean
 from pidm_bench.statistics import significance_label
 from pidm_bench.systems import SYSTEM_NAMES
 
 ORACLE_MARK = " †"
+DIRTY_MARK = " ‡"
+FLOOR_MARK = " ▽"
 CONDITIONS = [(s, split) for s in SYSTEM_NAMES for split in ("id", "ood")]
 
 
-def _method_label(name: str, oracle: bool) -> str:
-    return name + (ORACLE_MARK if oracle else "")
+def _method_label(name: str, oracle: bool, dirty: bool = False) -> str:
+    return name + (ORACLE_MARK if oracle else "") + (DIRTY_MARK if dirty else "")
 
 
-def _marks(diverged: int, failed: int) -> str:
-    """The marks a cell carries for trials that did not give a finite reconstruction."""
+def _marks(diverged: int, failed: int, below_floor: float = 0.0) -> str:
+    """The marks a cell carries: below the interpolation floor, and trials that did not
+    give a finite reconstruction."""
     parts = [f"{diverged}✗" if diverged else "", f"{failed} failed" if failed else ""]
-    return f" ({', '.join(p for p in parts if p)})" if diverged or failed else ""
+    counts = f" ({', '.join(p for p in parts if p)})" if diverged or failed else ""
+    return (FLOOR_MARK if below_floor == 1.0 else "") + counts
 
 
 def summary_rows(stats: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
     """Methods by mean rank; the trials that failed or diverged over all conditions; one
     column per condition (mean ± std RMSE, failed trials scored 999)."""
     present = [c for c in CONDITIONS if ((stats.system == c[0]) & (stats.split == c[1])).any()]
-    headers = ["method", "mean rank", "failed", "diverged", *[f"{s} {split}" for s, split in present]]
+    headers = [
+        "method",
+        "mean rank",
+        "beats the floor",
+        "failed",
+        "diverged",
+        *[f"{s} {split}" for s, split in present],
+    ]
     rows = []
     for method, g in stats.groupby("method"):
         cells = {
-            (r.system, r.split): mean_std(r.rmse_mean, r.rmse_std, 3) + _marks(r.diverged, r.failed)
+            (r.system, r.split): mean_std(r.rmse_mean, r.rmse_std, 3)
+            + _marks(r.diverged, r.failed, r.below_floor)
             for r in g.itertuples()
         }
+        judged = g["below_floor"].dropna()
         rows.append(
             (
                 float(g["rank"].mean()),
                 [
-                    _method_label(method, bool(g.oracle.any())),
+                    _method_label(method, bool(g.oracle.any()), bool(g.dirty.sum())),
                     fmt(float(g["rank"].mean()), 2),
+                    "floor" if judged.empty else f"{int((judged == 0).sum())}/{len(judged)}",
                     f"{int(g.failed.sum())}/{int(g.n.sum())}",
                     f"{int(g.diverged.sum())}/{int(g.n.sum())}",
                     *[cells.get(c, MISSING) for c in present],
@@ -79,8 +94,8 @@ def condition_rows(stats: pd.DataFrame, reference: str) -> tuple[list[str], list
             [
                 r.system,
                 r.split,
-                _method_label(r.method, r.oracle),
-                mean_std(r.rmse_mean, r.rmse_std),
+                _method_label(r.method, r.oracle, bool(r.dirty)),
+                mean_std(r.rmse_mean, r.rmse_std) + _marks(0, 0, r.below_floor),
                 fmt(r.rmse_median),
                 f"[{fmt(r.rmse_ci_low, 3)}, {fmt(r.rmse_ci_high, 3)}]",
                 fmt(r.rank, 0),
@@ -95,44 +110,30 @@ def condition_rows(stats: pd.DataFrame, reference: str) -> tuple[list[str], list
     return headers, rows
 
 
-def boxplots(records: list[dict], out_dir: Path) -> list[str]:
-    """RMSE box plots per condition (needs matplotlib; skipped without it)."""
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
+def dirty_note(records: list[dict], require_clean: bool = False) -> list[str]:
+    """The line a page carries about records made from an uncommitted tree; with
+    ``require_clean`` such records are refused (a BenchError naming how many and whose)."""
+    dirty = [r for r in records if tree_clean(r) is False]
+    if not dirty:
         return []
-    frame = latest(records_frame(records))
-    if frame.empty:
-        return []
-    present = [c for c in CONDITIONS if ((frame.system == c[0]) & (frame.split == c[1])).any()]
-    fig, axes = plt.subplots(
-        2, (len(present) + 1) // 2, figsize=(4 * ((len(present) + 1) // 2), 7), squeeze=False
-    )
-    for ax, (system, split) in zip(axes.flat, present, strict=False):
-        cond = frame[(frame.system == system) & (frame.split == split)]
-        methods = sorted(cond.method.unique())
-        ax.boxplot([cond[cond.method == m][SCORE].to_numpy(dtype=float) for m in methods])
-        ax.set_xticks(range(1, len(methods) + 1), methods, rotation=60, fontsize=7)
-        ax.set_yscale("log")
-        ax.set_title(f"{system} {split}", fontsize=9)
-    for ax in list(axes.flat)[len(present) :]:
-        ax.axis("off")
-    fig.tight_layout()
-    out_dir.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_dir / "rmse_boxplots.png", dpi=90)
-    plt.close(fig)
-    return ["rmse_boxplots.png"]
+    methods = sorted({r["method"] for r in dirty})
+    if require_clean:
+        raise BenchError(
+            f"{len(dirty)} records ({', '.join(methods)}) were made from a tree with uncommitted changes; "
+            "rerun them from a clean commit or render without --require-clean"
+        )
+    return [
+        f"{DIRTY_MARK.strip()} {len(dirty)} records ({', '.join(methods)}) were made from a tree with "
+        "uncommitted changes: they cannot be reproduced from their commit."
+    ]
 
 
-def write_leaderboard(
-    results_dir: Path, profile: str, out_dir: Path, reference: str = "pidm-dp"
-) -> list[Path]:
-    records = load_records(results_dir, profile)
-    stats = condition_stats(records, reference)
-    notes = [
+def leaderboard_notes(
+    records: Records, results_dir: Path, profile: str, reference: str, require_clean: bool = False
+) -> list[str]:
+    """The notes every leaderboard page carries: how it is scored, what the marks mean, what
+    was read and what was left out."""
+    return [
         f"profile {profile}; RMSE in physical units over all L x D entries, the paper's scoring "
         "(non-finite -> 999, clipped at 1e6; a failed or timed-out trial also scores 999, so it counts "
         "in the mean and the rank); std with ddof 1; 95% CI by BCa bootstrap.",
@@ -141,27 +142,51 @@ def write_leaderboard(
         "a bad output). "
         f"By condition, last column: paired two-sided Wilcoxon signed-rank test against {reference}, "
         "Holm-adjusted over the methods of the condition.",
-        f"{len(records)} trial records read from {results_dir / profile}.",
+        f"{FLOOR_MARK.strip()} below the floor: a mean RMSE above the better of linear-interp and "
+        "cubic-spline on that condition; 'beats the floor': on how many conditions it is not.",
+        f"{len(records)} trial records read from {Path(results_dir) / profile}.",
         *records.notes(),
+        *dirty_note(records, require_clean),
     ]
+
+
+def write_leaderboard(
+    results_dir: Path, profile: str, out_dir: Path, reference: str = "pidm-dp", require_clean: bool = False
+) -> list[Path]:
+    """leaderboard.{md,tex} (the summary), leaderboard_conditions.{md,tex} (every condition),
+    leaderboard_stats.csv, and the static site around them (``pidm_bench.render.site``: its
+    HTML pages, figures and cost table)."""
+    # the site is built from this module's rows: imported here, not at the top, to keep the
+    # two modules importable in either order
+    from pidm_bench.render.site import write_site
+
+    records = load_records(results_dir, profile)
+    stats = condition_stats(records, reference)
+    notes = leaderboard_notes(records, results_dir, profile, reference, require_clean)
     if stats.empty:
-        return write_table(
+        paths = write_table(
             out_dir,
             "leaderboard",
             "pidm-bench leaderboard",
             ["method"],
             [],
             notes + ["No results yet: run 'pidm-bench run --method M'."],
+            html=False,
         )
-    images = boxplots(records, out_dir)
-    paths = write_table(out_dir, "leaderboard", "pidm-bench leaderboard", *summary_rows(stats), notes, images)
-    paths += write_table(
-        out_dir,
-        "leaderboard_conditions",
-        "pidm-bench leaderboard by condition",
-        *condition_rows(stats, reference),
-        notes,
-        images,
+    else:
+        paths = write_table(
+            out_dir, "leaderboard", "pidm-bench leaderboard", *summary_rows(stats), notes, html=False
+        )
+        paths += write_table(
+            out_dir,
+            "leaderboard_conditions",
+            "pidm-bench leaderboard by condition",
+            *condition_rows(stats, reference),
+            notes,
+            html=False,
+        )
+        stats.to_csv(out_dir / "leaderboard_stats.csv", index=False)
+        paths.append(out_dir / "leaderboard_stats.csv")
+    return paths + write_site(
+        results_dir, profile, out_dir, reference, records=records, stats=stats, notes=notes
     )
-    stats.to_csv(out_dir / "leaderboard_stats.csv", index=False)
-    return [*paths, out_dir / "leaderboard_stats.csv"]

@@ -10,13 +10,22 @@ import numpy as np
 import pandas as pd
 
 from pidm_bench.render.ablation import ablation_rows
-from pidm_bench.render.aggregate import condition_row, condition_stats, latest, truth_mle
+from pidm_bench.render.aggregate import (
+    SCORE,
+    condition_row,
+    condition_stats,
+    latest,
+    load_cards,
+    spectral_regimes,
+    truth_mle,
+)
 from pidm_bench.render.formats import MISSING, fmt, mean_std, write_table
+from pidm_bench.render.leaderboard import dirty_note
 from pidm_bench.results import load_records, records_frame
 from pidm_bench.statistics import significance_label, summarise
 from pidm_bench.systems import SYSTEM_NAMES, get_system
 
-GRAND = ["pidm-dp", "pure-ai", "ddpm-prior", "enkf", "enkf-aug", "enks"]
+GRAND = ["pidm-dp", "pure-ai", "ddpm-prior", "enkf", "enkf-aug", "enks", "enks-aug"]
 SOA = ["pidm-dp", "csdi", "gru-ode", "esn"]
 
 
@@ -62,39 +71,89 @@ def lyapunov_rows(stats: pd.DataFrame, split: str) -> tuple[list[str], list[list
     return headers, rows
 
 
-def sysid_rows(records: list[dict], method: str = "pidm-dp") -> tuple[list[str], list[list[str]]]:
-    """MAPE per parameter on ID with a bootstrap 95% CI, beside the midpoint-estimator floor."""
+def estimators(records: list[dict]) -> list[str]:
+    """Every method whose records say it estimates parameters, the paper's first."""
+    found = {r["method"] for r in records if "estimates-parameters" in (r.get("capabilities") or [])}
+    order = ["enkf-aug", "enks-aug", "pidm-dp", "pure-ai", "ddpm-prior"]
+    return [m for m in order if m in found] + sorted(found - set(order))
+
+
+def sysid_rows(records: list[dict]) -> tuple[list[str], list[list[str]]]:
+    """One row per system, parameter and split: the midpoint floor, then per estimating
+    method its MAPE with a bootstrap 95% CI and the correlation of estimate and truth
+    across the trials; ▽ marks a MAPE above the floor."""
     frame = latest(records_frame(records))
-    headers = ["system", "parameter", "MAPE %", "95% CI", "midpoint floor %", "n"]
+    methods = estimators(records)
+    headers = [
+        "system",
+        "parameter",
+        "split",
+        "midpoint floor %",
+        *[f"{m} MAPE % [95% CI], r" for m in methods],
+    ]
     rows = []
     for system in SYSTEM_NAMES:
-        g = (
-            frame[
-                (frame.method == method)
-                & (frame.system == system)
-                & (frame.split == "id")
-                & (frame.status != "failed")
-            ]
-            if not frame.empty
-            else frame
-        )
         for name in get_system(system).param_names:
-            col = f"m.mape.{name}"
-            if g.empty or col not in g:
-                rows.append([system, name, MISSING, MISSING, MISSING, "0"])
-                continue
-            s = summarise(g[col].to_numpy(dtype=float))
-            floor = np.nanmean(g[f"m.mape_midpoint.{name}"].to_numpy(dtype=float))
-            rows.append(
-                [
-                    system,
-                    name,
-                    fmt(s.mean, 2),
-                    f"[{fmt(s.ci_low, 2)}, {fmt(s.ci_high, 2)}]",
-                    fmt(float(floor), 2),
-                    str(s.n),
+            for split in ("id", "ood"):
+                cond = frame[(frame.system == system) & (frame.split == split)] if not frame.empty else frame
+                floor_col = f"m.mape_midpoint.{name}"
+                floor = float(np.nanmean(cond[floor_col])) if floor_col in cond and len(cond) else np.nan
+                cells = [_estimate_cell(cond[cond.method == m], name, floor) for m in methods]
+                rows.append([system, name, split, fmt(floor, 1), *cells])
+    return headers, rows
+
+
+def _estimate_cell(g: pd.DataFrame, name: str, floor: float) -> str:
+    col, est = f"m.mape.{name}", f"m.param_estimates.{name}"
+    if g.empty or col not in g or g[col].isna().all():
+        return MISSING
+    s = summarise(g[col].to_numpy(dtype=float))
+    estimates = g[est].to_numpy(dtype=float)
+    truth = _truth(g, name, estimates)
+    ok = np.isfinite(estimates) & np.isfinite(truth)
+    r = (
+        float(np.corrcoef(estimates[ok], truth[ok])[0, 1])
+        if ok.sum() > 2 and np.ptp(estimates[ok]) > 0
+        else np.nan
+    )
+    mark = " ▽" if np.isfinite(floor) and s.mean > floor else ""
+    return f"{fmt(s.mean, 1)} [{fmt(s.ci_low, 1)}, {fmt(s.ci_high, 1)}], r {fmt(r, 2)}{mark}"
+
+
+def _truth(g: pd.DataFrame, name: str, estimates: np.ndarray) -> np.ndarray:
+    """The true parameter per trial, recovered from the estimate and its signed error: the
+    records keep |p_hat - p| / |p| only, so the truth comes from the frozen test set."""
+    from pidm_bench.data.api import load_test_set
+
+    system, split = g["system"].iloc[0], g["split"].iloc[0]
+    ts = load_test_set(system, split)
+    j = list(get_system(system).param_names).index(name)
+    return ts.params[g["trial"].to_numpy(dtype=int), j]
+
+
+def regime_rows(records: list[dict], cards: dict[str, dict]) -> tuple[list[str], list[list[str]]]:
+    """Each condition broken down by the regime of its trials (from their Lyapunov spectra):
+    mean RMSE (paper scoring) per method and regime, with the number of trials."""
+    frame = latest(records_frame(records))
+    regimes = spectral_regimes(cards)
+    methods = sorted(frame.method.unique()) if not frame.empty else []
+    headers = ["system", "split", "regime", "trials", *methods]
+    rows = []
+    if frame.empty or not regimes:
+        return headers, rows
+    frame = frame.assign(
+        spectral=[regimes.get((r.system, r.split, int(r.trial))) for r in frame.itertuples()]
+    )
+    for system in SYSTEM_NAMES:
+        for split in ("id", "ood"):
+            cond = frame[(frame.system == system) & (frame.split == split) & frame.spectral.notna()]
+            for regime, g in cond.groupby("spectral"):
+                trials = g.trial.nunique()
+                cells = [
+                    fmt(float(g[g.method == m][SCORE].mean()), 3) if (g.method == m).any() else MISSING
+                    for m in methods
                 ]
-            )
+                rows.append([system, split, regime, str(trials), *cells])
     return headers, rows
 
 
@@ -116,13 +175,14 @@ def timing_rows(records: list[dict]) -> tuple[list[str], list[list[str]]]:
     return headers, rows
 
 
-def write_tables(results_dir: Path, profile: str, out_dir: Path) -> list[Path]:
+def write_tables(results_dir: Path, profile: str, out_dir: Path, require_clean: bool = False) -> list[Path]:
     records = load_records(results_dir, profile)
+    dirty = dirty_note(records, require_clean)
     stats = condition_stats(records, reference="enkf")
     if stats.empty:
         stats = pd.DataFrame(columns=["method", "system", "split"])
     out_dir = out_dir / "tables"
-    common = [f"profile {profile}; {MISSING} = no results yet."]
+    common = [f"profile {profile}; {MISSING} = no results yet.", *records.notes(), *dirty]
     rmse_common = [*common, "RMSE mean ± std (ddof 1), physical units, paper scoring."]
     paths = []
     paths += write_table(
@@ -160,12 +220,14 @@ def write_tables(results_dir: Path, profile: str, out_dir: Path) -> list[Path]:
     paths += write_table(
         out_dir,
         "sysid",
-        "Implicit system identification (ID)",
+        "System identification: every method that estimates parameters (ID and OOD)",
         *sysid_rows(records),
         common
         + [
-            "Midpoint floor: the MAPE of always answering the training-range "
-            "midpoint; an estimate is informative only below it."
+            "Midpoint floor: the MAPE of always answering the training-range midpoint; an estimate is "
+            "informative only below it (▽: a mean MAPE above it). r: Pearson correlation of estimate and "
+            "truth over the trials (1: the estimate tracks the parameter; the midpoint's is undefined).",
+            "MAPE CI: BCa bootstrap 95% of the mean over the trials.",
         ],
     )
     paths += write_table(
@@ -174,6 +236,18 @@ def write_tables(results_dir: Path, profile: str, out_dir: Path) -> list[Path]:
         "Physics weight ablation (ID, N = 5)",
         *ablation_rows(results_dir / "ablation", profile, "pidm-dp", [0.0, 0.5, 1.0, 2.0, 5.0]),
         rmse_common,
+    )
+    paths += write_table(
+        out_dir,
+        "regimes",
+        "RMSE by regime (the Lyapunov spectrum of each trial's truth)",
+        *regime_rows(records, load_cards(out_dir.parent)),
+        rmse_common
+        + [
+            "Regimes from the QR (Benettin) spectrum of each test trajectory (dynamics cards): hyperchaotic "
+            "(two or more positive exponents), chaotic (one), periodic (largest zero), fixed point (all "
+            "negative); rendered once the cards exist (pidm-bench dynamics)."
+        ],
     )
     paths += write_table(
         out_dir,

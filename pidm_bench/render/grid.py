@@ -1,0 +1,221 @@
+"""The observation grid (``pidm-bench sweep``): how each method fares as the protocol moves
+away from the paper's one point. Renders a table per protocol, which method wins where (and
+whether the win is significant), the partial-observation error on the observed and the
+unobserved channels apart, and the figure of RMSE against observed fraction (one line per
+method, a panel per system and noise level).
+
+Every point compares methods on the same trials (the first ``TRIALS`` ID trials, observed
+under that protocol), so the comparisons are paired; the paper's point obs10-noise05 is
+read from the official records' first ``TRIALS`` ID trials.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from pidm_bench.data.protocols import GRIDS, get_protocol
+from pidm_bench.render.aggregate import SCORE, latest
+from pidm_bench.render.formats import MISSING, Section, mean_std, write_document
+from pidm_bench.results import load_records, records_frame
+from pidm_bench.statistics import wilcoxon_paired
+from pidm_bench.systems import SYSTEM_NAMES
+
+TRIALS = 10
+FRACTIONS = (0.02, 0.05, 0.10, 0.20)
+NOISES = (0.01, 0.05, 0.10, 0.20)
+
+
+def grid_frame(results_dir: Path, profile: str) -> pd.DataFrame:
+    """One row per method, system, protocol and trial of the grid (ID, the first TRIALS)."""
+    frame = latest(records_frame(load_records(results_dir, profile, protocol=None)))
+    if frame.empty:
+        return frame
+    frame = frame[(frame.split == "id") & (frame.trial < TRIALS) & frame.protocol.isin(GRIDS["all"])]
+    return frame.reset_index(drop=True)
+
+
+def _cell(g: pd.DataFrame, column: str = SCORE) -> str:
+    if g.empty or column not in g or g[column].isna().all():
+        return MISSING
+    values = g[column].to_numpy(dtype=float)
+    return mean_std(float(np.nanmean(values)), float(np.nanstd(values, ddof=1)), 3)
+
+
+def protocol_section(frame: pd.DataFrame, protocol: str) -> Section:
+    """Mean RMSE ± std per system (rows) and method (columns) under one protocol."""
+    here = frame[frame.protocol == protocol]
+    methods = sorted(here.method.unique())
+    rows = [
+        [system, *[_cell(here[(here.method == m) & (here.system == system)]) for m in methods]]
+        for system in SYSTEM_NAMES
+    ]
+    return Section(
+        protocol,
+        f"{protocol}: {get_protocol(protocol).describe()}",
+        ["system", *methods],
+        rows,
+        [f"RMSE (paper scoring), mean ± std over the first {TRIALS} ID trials."],
+    )
+
+
+def winners(frame: pd.DataFrame) -> pd.DataFrame:
+    """Per system and protocol: the method with the lowest mean RMSE, the runner-up, and the
+    paired Wilcoxon p of the two (the win is a tie when p >= 0.05)."""
+    rows = []
+    for (system, protocol), g in frame.groupby(["system", "protocol"]):
+        means = g.groupby("method")[SCORE].mean().sort_values()
+        if len(means) < 2:
+            continue
+        best, second = means.index[0], means.index[1]
+        a = g[g.method == best].set_index("trial")[SCORE]
+        b = g[g.method == second].set_index("trial")[SCORE]
+        common = a.index.intersection(b.index)
+        p = wilcoxon_paired(a.loc[common].to_numpy(), b.loc[common].to_numpy())
+        rows.append(
+            {
+                "system": system,
+                "protocol": protocol,
+                "best": best,
+                "best_rmse": float(means.iloc[0]),
+                "second": second,
+                "second_rmse": float(means.iloc[1]),
+                "p": p,
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def winners_section(frame: pd.DataFrame) -> Section:
+    table = winners(frame)
+    rows = []
+    for protocol in GRIDS["all"]:
+        for system in SYSTEM_NAMES:
+            hit = table[(table.system == system) & (table.protocol == protocol)] if not table.empty else table
+            if hit.empty:
+                continue
+            r = hit.iloc[0]
+            verdict = "tie" if not np.isfinite(r.p) or r.p >= 0.05 else f"p = {r.p:.3g}"
+            rows.append(
+                [
+                    protocol,
+                    system,
+                    f"{r.best} ({r.best_rmse:.3f})",
+                    f"{r.second} ({r.second_rmse:.3f})",
+                    verdict,
+                ]
+            )
+    return Section(
+        "winners",
+        "Which method wins where",
+        ["protocol", "system", "best (mean RMSE)", "runner-up", "best vs runner-up (paired Wilcoxon)"],
+        rows,
+        [f"Over the first {TRIALS} ID trials; a win with p >= 0.05 is a tie with the runner-up."],
+        "The lowest mean RMSE on each system under each protocol, oracles included (enkf, enks are handed "
+        "the true parameters).",
+    )
+
+
+def partial_section(frame: pd.DataFrame) -> Section:
+    protocol = GRIDS["partial"][0]
+    here = frame[frame.protocol == protocol]
+    rows = []
+    for system in SYSTEM_NAMES:
+        for method in sorted(here[here.system == system].method.unique()):
+            g = here[(here.system == system) & (here.method == method)]
+            rows.append(
+                [
+                    system,
+                    method,
+                    _cell(g),
+                    _cell(g, "m.rmse_observed_channels"),
+                    _cell(g, "m.rmse_unobserved_channels"),
+                ]
+            )
+    return Section(
+        "partial-channels",
+        f"Partial observation ({protocol}): the observed and the unobserved channels apart",
+        ["system", "method", "RMSE, all channels", "observed channels", "unobserved channels"],
+        rows,
+        ["Only methods that declare partial_observation run on this protocol; the others are skipped."],
+    )
+
+
+def grid_figure(frame: pd.DataFrame, path: Path) -> Path | None:
+    """RMSE against observed fraction: a panel per system (rows) and noise level (columns),
+    one line per method (log axes)."""
+    from pidm_bench.render.site.figures import _plain_log, _save, method_colors, pyplot
+
+    sparse = frame[frame.protocol.isin(GRIDS["sparsity-noise"])]
+    if sparse.empty:
+        return None
+    plt = pyplot()
+    parsed = {p: get_protocol(p) for p in sparse.protocol.unique()}
+    sparse = sparse.assign(
+        fraction=[parsed[p].density for p in sparse.protocol],
+        noise=[parsed[p].noise_std for p in sparse.protocol],
+    )
+    methods = sorted(sparse.method.unique())
+    colors = method_colors(methods)
+    fig, axes = plt.subplots(
+        len(SYSTEM_NAMES),
+        len(NOISES),
+        figsize=(2.6 * len(NOISES), 2.1 * len(SYSTEM_NAMES)),
+        squeeze=False,
+        layout="constrained",
+    )
+    for i, system in enumerate(SYSTEM_NAMES):
+        for j, noise in enumerate(NOISES):
+            ax = axes[i, j]
+            panel = sparse[(sparse.system == system) & np.isclose(sparse.noise, noise)]
+            for method in methods:
+                curve = panel[panel.method == method].groupby("fraction")[SCORE].mean()
+                if len(curve):
+                    ax.plot(
+                        100 * curve.index,
+                        curve.to_numpy(),
+                        marker="o",
+                        ms=3,
+                        lw=1.2,
+                        color=colors[method],
+                        label=method,
+                    )
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.set_xticks([100 * f for f in FRACTIONS])
+            _plain_log(ax.yaxis)
+            ax.xaxis.set_major_formatter(plt.FuncFormatter(lambda v, _: f"{v:g}"))
+            if i == 0:
+                ax.set_title(f"noise {noise:g}")
+            if j == 0:
+                ax.set_ylabel(f"{system}\nRMSE (physical units)")
+            if i == len(SYSTEM_NAMES) - 1:
+                ax.set_xlabel("observed steps (%)")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=min(6, len(labels)))
+    return _save(fig, path)
+
+
+def write_grid(results_dir: Path, profile: str, out_dir: Path) -> list[Path]:
+    """``grid.{md,tex,html}`` and ``figures/grid_rmse.svg`` under ``out_dir``."""
+    frame = grid_frame(results_dir, profile)
+    if frame.empty:
+        return write_document(
+            out_dir,
+            "grid",
+            "The observation grid",
+            [],
+            ["No sweep results yet: run 'pidm-bench sweep --method M --grid all'."],
+        )
+    figure = grid_figure(frame, out_dir / "figures" / "grid_rmse.svg")
+    sections = [winners_section(frame), partial_section(frame)]
+    sections += [protocol_section(frame, p) for p in GRIDS["all"] if (frame.protocol == p).any()]
+    notes = [f"profile {profile}; the paper's point is obs10-noise05."]
+    if figure is not None:
+        notes.append(f"Figure: {figure.relative_to(out_dir)} (RMSE against observed fraction).")
+    return [
+        *write_document(out_dir, "grid", "The observation grid", sections, notes),
+        *([figure] if figure else []),
+    ]

@@ -1,0 +1,260 @@
+"""The leaderboard's pages: the summary (``leaderboard.html``), every condition
+(``leaderboard_conditions.html``) and the cost of each method (``leaderboard_cost.html``,
+also as Markdown and LaTeX, with the accuracy-against-cost figure), and the ablation curves.
+
+The rows are those of ``pidm_bench.render.leaderboard`` (the Markdown and LaTeX tables), so
+the site and the documents never disagree; the site adds links, the best value of each
+column in bold, and the figures.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from pidm_bench.render.formats import MISSING, HtmlTable, fmt, write_table
+from pidm_bench.render.leaderboard import CONDITIONS, condition_rows, summary_rows
+from pidm_bench.render.site import figures
+from pidm_bench.render.site.inputs import SiteInputs, ablation_curves, method_label, slug
+from pidm_bench.render.site.page import Figure, Figures, Link, Links, Notes, Section, Table, write_page
+
+# the columns of the condition tables whose lowest value is the best
+_LOWEST = ("RMSE mean ± std", "median", "rank", "diverged", "failed", "MAPE % (mean)")
+COST_HEADERS = [
+    "method",
+    "fit s per system (mean)",
+    "fit s (slowest system)",
+    "reconstruct s per trajectory",
+    "parameters",
+    "peak memory MB",
+    "mean rank",
+    "device",
+]
+COST_NOTES = [
+    "Fit: wall seconds to fit one system's model, as measured when it was fitted (a model loaded from "
+    "the cache or shipped with the package keeps that time); 0 for a method that learns nothing.",
+    "Reconstruct: the wall time of a batch divided by its size, mean over every trial.",
+    "Parameters: trainable parameters of the method's model; peak memory: the peak resident memory of "
+    f"the method's worker process. {MISSING}: not recorded (records made before these fields, or a "
+    "method without a model).",
+    "Times are from the machine and device in each record's provenance (the method's page names them).",
+]
+
+
+def method_href(method: str) -> str:
+    return f"methods/{slug(method)}.html"
+
+
+def system_href(system: str) -> str:
+    return f"systems/{system}.html"
+
+
+def _linked(rows: list[list[str]], column: int, href: Callable[[str], str]) -> list[list[str | None]]:
+    """Links for the cells of one column (``href`` of the cell's text), none elsewhere."""
+    return [[href(row[column]) if j == column else None for j in range(len(row))] for row in rows]
+
+
+def without(headers: list[str], rows: list[list[str]], *names: str) -> tuple[list[str], list[list[str]]]:
+    """A table without the columns ``names`` (what a page's context already says)."""
+    keep = [i for i, h in enumerate(headers) if h not in names]
+    return [headers[i] for i in keep], [[row[i] for i in keep] for row in rows]
+
+
+def summary_table(inputs: SiteInputs) -> HtmlTable:
+    """Methods by mean rank, one column per condition (mean ± std RMSE)."""
+    headers, rows = summary_rows(inputs.stats)
+    best = {"mean rank": "min", "beats the floor": "max", "failed": "min", "diverged": "min"}
+    best |= {f"{system} {split}": "min" for system, split in CONDITIONS if f"{system} {split}" in headers}
+    return HtmlTable(headers, rows, best, _linked(rows, 0, lambda c: method_href(method_label(c))))
+
+
+def condition_table(inputs: SiteInputs, system: str, split: str) -> HtmlTable:
+    """One condition's methods by rank (the condition table without its system and split)."""
+    headers, rows = without(
+        *condition_rows(inputs.condition(system, split), inputs.reference), "system", "split"
+    )
+    best = {h: "min" for h in _LOWEST if h in headers}
+    return HtmlTable(headers, rows, best, _linked(rows, 0, lambda c: method_href(method_label(c))))
+
+
+def costs(inputs: SiteInputs) -> list[figures.Cost]:
+    """Per method: mean reconstruction seconds per trajectory, mean fit seconds per system,
+    mean rank (best first)."""
+    frame, out = inputs.frame, []
+    ranks = inputs.mean_ranks
+    for method in inputs.methods:
+        g = frame[frame.method == method]
+        out.append(
+            figures.Cost(
+                method,
+                _mean(g, "t.reconstruct_seconds"),
+                float(_per_system(g, "t.fit_seconds").mean()),
+                float(ranks[method]),
+            )
+        )
+    return out
+
+
+def _mean(g: pd.DataFrame, column: str) -> float:
+    if column not in g or g[column].isna().all():
+        return float("nan")
+    return float(np.nanmean(g[column].to_numpy(dtype=float)))
+
+
+def _per_system(g: pd.DataFrame, column: str) -> pd.Series:
+    """A timing column's mean per system (NaN-free; empty where never recorded)."""
+    if column not in g:
+        return pd.Series(dtype=float)
+    return g.groupby("system")[column].mean().dropna()
+
+
+def _largest(g: pd.DataFrame, column: str, digits: int) -> str:
+    if column not in g or g[column].isna().all():
+        return MISSING
+    value = float(np.nanmax(g[column].to_numpy(dtype=float)))
+    return f"{value:.0f}" if digits == 0 else fmt(value, digits)
+
+
+def cost_rows(inputs: SiteInputs) -> list[list[str]]:
+    rows = []
+    for c in costs(inputs):
+        g = inputs.frame[inputs.frame.method == c.method]
+        fit = _per_system(g, "t.fit_seconds")
+        devices = sorted(
+            {str((r.get("provenance") or {}).get("device")) for r in inputs.method_records(c.method)}
+        )
+        rows.append(
+            [
+                inputs.labels[c.method],
+                fmt(c.fit_seconds, 2),
+                fmt(float(fit.max()), 2) if len(fit) else MISSING,
+                fmt(c.reconstruct_seconds, 3),
+                _largest(g, "t.parameters", 0),
+                _largest(g, "t.peak_memory_mb", 0),
+                fmt(c.mean_rank, 2),
+                ", ".join(devices),
+            ]
+        )
+    return rows
+
+
+def write_leaderboard_pages(inputs: SiteInputs, ablation: dict[str, Figure]) -> list[Path]:
+    """leaderboard.html (with the ablation curves ``ablation``), leaderboard_conditions.html,
+    leaderboard_cost.{md,tex,html} and the accuracy-against-cost figure; returns the paths."""
+    out = inputs.out_dir
+    colors = figures.method_colors(inputs.methods)
+    cost_path = figures.accuracy_cost(
+        costs(inputs), inputs.labels, colors, out / "figures" / "accuracy-cost.svg"
+    )
+    cost_figure = Figure(
+        "figures/accuracy-cost.svg",
+        "Mean rank of each method against its reconstruction and fit time",
+        "Mean rank over the conditions against seconds per reconstructed trajectory and per fit.",
+    )
+    rows = cost_rows(inputs)
+    paths = [cost_path]
+    paths += write_table(
+        out, "leaderboard_cost", "pidm-bench cost", COST_HEADERS, rows, COST_NOTES, html=False
+    )
+    cost = HtmlTable(
+        COST_HEADERS,
+        rows,
+        {h: "min" for h in COST_HEADERS[1:7]},
+        _linked(rows, 0, lambda c: method_href(method_label(c))),
+    )
+    paths.append(
+        write_page(
+            out,
+            "leaderboard_cost.html",
+            "pidm-bench cost",
+            [
+                Section("cost", "What each method costs", [Table(cost, COST_NOTES)]),
+                Section("accuracy-cost", "Accuracy against cost", [Figures([cost_figure])]),
+                Section("files", "The same table as Markdown and LaTeX", [_downloads("leaderboard_cost")]),
+            ],
+            "Fit and reconstruction time, model size and memory of every method, beside its mean rank.",
+            [Link("leaderboard.html", "leaderboard")],
+        )
+    )
+    systems = [Link(system_href(s), s) for s in inputs.systems]
+    sections = [
+        Section("summary", "Summary", [Table(summary_table(inputs))]),
+        Section(
+            "conditions",
+            "By condition",
+            [Links([Link("leaderboard_conditions.html", "every condition in one page"), *systems])],
+        ),
+        Section(
+            "cost",
+            "Accuracy against cost",
+            [Figures([cost_figure]), Links([Link("leaderboard_cost.html", "the cost table")])],
+        ),
+        Section("ablation", "Ablation", [Figures(list(ablation.values()))] if ablation else []),
+        Section("notes", "Notes", [Notes(inputs.notes)]),
+        Section("files", "The same tables as Markdown, LaTeX and CSV", [_downloads("leaderboard")]),
+    ]
+    intro = (
+        "Every method on every condition, by mean rank; the best value of each column in bold. "
+        "Click a column's header to sort by it."
+    )
+    paths.append(write_page(out, "leaderboard.html", "pidm-bench leaderboard", sections, intro))
+    by_condition = [
+        Section(
+            f"{system}-{split}",
+            f"{system} {split.upper()}",
+            [
+                Table(condition_table(inputs, system, split)),
+                Links([Link(system_href(system), f"the {system} page")]),
+            ],
+        )
+        for system in inputs.systems
+        for split in inputs.splits(system)
+    ]
+    paths.append(
+        write_page(
+            out,
+            "leaderboard_conditions.html",
+            "pidm-bench leaderboard by condition",
+            [*by_condition, Section("notes", "Notes", [Notes(inputs.notes)])],
+            "One table per system and split, methods by rank.",
+            [Link("leaderboard.html", "leaderboard")],
+        )
+    )
+    return paths
+
+
+def _downloads(stem: str) -> Links:
+    links = [Link(f"{stem}.md", f"{stem}.md"), Link(f"{stem}.tex", f"{stem}.tex")]
+    if stem == "leaderboard":
+        links += [
+            Link("leaderboard_conditions.md", "leaderboard_conditions.md"),
+            Link("leaderboard_conditions.tex", "leaderboard_conditions.tex"),
+            Link("leaderboard_stats.csv", "leaderboard_stats.csv"),
+        ]
+    return Links(links)
+
+
+def ablation_figures(inputs: SiteInputs) -> dict[str, Figure]:
+    """The ablation curve of every ablated method (figures/ablation-<method>.svg), by method."""
+    shown = {}
+    for base, points in ablation_curves(inputs.ablation).items():
+        curves = {}
+        for system in sorted({p.system for p in points}):
+            mine = [p for p in points if p.system == system]
+            curves[system] = tuple(
+                np.array([getattr(p, k) for p in mine]) for k in ("value", "mean", "low", "high")
+            )
+        name = f"figures/ablation-{slug(base)}.svg"
+        figures.ablation_curve(
+            curves, "lambda_base (the physics weight)", f"Ablation of {base}", inputs.out_dir / name
+        )
+        shown[base] = Figure(
+            name,
+            f"Mean RMSE of {base} against lambda_base, per system",
+            f"{base}: mean RMSE on the ID trials against the physics weight lambda_base (95% CI), "
+            f"{max(p.n for p in points)} trials per point.",
+        )
+    return shown
