@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,7 +16,7 @@ from pidm_bench.data.normalisation import Normalisation
 from pidm_bench.data.paths import cache_dir, datasets_dir, restore_hint, test_file_name
 from pidm_bench.data.protocols import DEFAULT_PROTOCOL, get_protocol
 from pidm_bench.data.splits import TEST_SPLITS, TRAINING_SPLITS, get_split
-from pidm_bench.data.store import TestSet, read_test_set, sha256_file, write_test_set
+from pidm_bench.data.store import TestSet, observation_hash, read_test_set, write_test_set
 from pidm_bench.errors import DatasetError, UnknownNameError
 from pidm_bench.isolation import guard
 from pidm_bench.systems import System, get_system
@@ -94,8 +95,10 @@ def load_test_set(
 ) -> TestSet:
     """A frozen test split ('id' or 'ood'), its sha256 checked against the manifest.
 
-    A protocol other than the committed one is drawn once from the frozen ground truth
-    and cached, so it too is the same for every method and every run.
+    A protocol other than the committed one is drawn from the frozen ground truth (and, on
+    the grid, cached), so it too is the same for every method and every run; its
+    ``sha256`` is the hash of its observations (``observation_hash``), checked against the
+    one committed in ``protocols.json`` where that file lists it.
     """
     get_system(system)
     if split not in TEST_SPLITS:
@@ -115,13 +118,35 @@ def load_test_set(
     if proto.name == f["protocol"]:
         return frozen
     path = cache_dir() / "protocols" / test_file_name(system, split, proto.name)
-    if path.is_file():
-        return read_test_set(path)
-    ts = _observed(system, split, frozen, frozen.normalisation, proto.name)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_test_set(path, ts, {"derived_from": f["path"], "derived_from_sha256": f["sha256"]})
-    ts.sha256 = sha256_file(path)
+    if proto.kind != "irregular" and path.is_file():
+        ts = read_test_set(path)
+    else:
+        ts = _observed(system, split, frozen, frozen.normalisation, proto.name)
+        if proto.kind != "irregular":  # off-grid observations are derived again each time (seconds)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            write_test_set(path, ts, {"derived_from": f["path"], "derived_from_sha256": f["sha256"]})
+    ts.sha256 = observation_hash(ts, f["sha256"])
+    _check_derived(ts, system, split, directory)
     return ts
+
+
+PROTOCOL_HASHES = "protocols.json"
+
+
+def _check_derived(ts: TestSet, system: str, split: str, directory: Path) -> None:
+    """Warn when a derived test set's observations differ from the hash committed for it (a
+    machine whose integration rounds differently: the records carry the hash they used)."""
+    path = directory / PROTOCOL_HASHES
+    if not path.is_file():
+        return
+    expected = json.loads(path.read_text()).get(f"{system}/{split}/{ts.protocol}")
+    if expected is not None and expected != ts.sha256:
+        warnings.warn(
+            f"{system} {split} {ts.protocol}: derived observations hash {ts.sha256[:12]} differs from the "
+            f"committed {expected[:12]} in {path}; results record {ts.sha256[:12]}",
+            DataHashWarning,
+            stacklevel=3,
+        )
 
 
 def load_validation_trials(system: str, protocol: str = DEFAULT_PROTOCOL) -> TestSet:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import platform
 import time
 import warnings
@@ -36,26 +37,67 @@ def make_test_set(
 ) -> TestSet:
     """Draw and freeze the observations of each test trajectory under ``protocol``."""
     spec = SPLITS[split]
+    system = get_system(system_name)
     states = np.stack([t.states for t in trajs])
+    params = np.stack([t.params for t in trajs])
+    times = GeneratorSettings().kept_times
     seeds = [protocol.observation_seed(spec.seed, i) for i in spec.indices]
-    drawn = [protocol.observe(s, normalisation, seed) for s, seed in zip(states, seeds, strict=True)]
-    return TestSet(
-        system=get_system(system_name),
+    channels = protocol.channels(system.state_dim, system.partial_channels)
+    ts = TestSet(
+        system=system,
         split=split,
         protocol=protocol.name,
         states=states,
-        params=np.stack([t.params for t in trajs]),
-        mask=np.stack([d[0] for d in drawn]),
-        y_norm=np.stack([d[1] for d in drawn]),
-        y=np.stack([d[2] for d in drawn]),
-        times=GeneratorSettings().kept_times,
+        params=params,
+        mask=np.zeros(states.shape[:2], dtype=bool),
+        y_norm=np.full(states.shape, np.nan),
+        y=np.full(states.shape, np.nan),
+        times=times,
         regimes=np.array([t.regime for t in trajs]),
         trajectory_seeds=np.full(len(trajs), spec.seed),
         trajectory_indices=np.asarray(spec.indices),
         observation_seeds=np.asarray(seeds),
         normalisation=normalisation,
         noise_std_norm=protocol.noise_std,
+        channels=None if channels.all() else channels,
     )
+    if protocol.kind == "irregular":
+        _observe_off_grid(ts, protocol)
+        return ts
+    for i, seed in enumerate(seeds):
+        ts.mask[i], ts.y_norm[i], ts.y[i] = protocol.observe(states[i], normalisation, seed, ts.channels)
+    return ts
+
+
+# DP5 sub-steps from the preceding sample to an off-grid observation time: h <= 0.0025,
+# whose local error (~h^6) is far below the float32 rounding of the frozen sample it starts from
+_OFF_GRID_SUBSTEPS = 20
+
+
+def _observe_off_grid(ts: TestSet, protocol: Protocol) -> None:
+    """Fill ``ts.obs_*``: each trial's Poisson observation times, the truth there (integrated
+    from the preceding frozen sample), and the noisy observations of it."""
+    from pidm_bench.integrators import dp5_step
+
+    dt = float(ts.times[1] - ts.times[0])
+    drawn = []
+    for i, seed in enumerate(ts.observation_seeds):
+        t_obs = protocol.observation_times(ts.times, int(seed))
+        k = np.minimum(((t_obs - ts.times[0]) / dt).astype(int), len(ts.times) - 1)
+        x = ts.states[i, k].astype(float)
+        h = (t_obs - ts.times[k])[:, None] / _OFF_GRID_SUBSTEPS
+        for _ in range(_OFF_GRID_SUBSTEPS):
+            x = dp5_step(ts.system.vector_field, x, ts.params[i][None, :], h)
+        noise = np.random.default_rng([int(seed), 1]).normal(0.0, protocol.noise_std, size=x.shape)
+        drawn.append((t_obs, ts.normalisation.normalise_states(x) + noise))
+    width = max(len(t) for t, _ in drawn)
+    n, d = len(drawn), ts.states.shape[-1]
+    ts.obs_times = np.full((n, width), np.nan)
+    ts.obs_y_norm = np.full((n, width, d), np.nan)
+    for i, (t_obs, y_norm) in enumerate(drawn):
+        ts.obs_times[i, : len(t_obs)] = t_obs
+        ts.obs_y_norm[i, : len(t_obs)] = y_norm
+    ts.obs_y = ts.normalisation.denormalise_states(ts.obs_y_norm)
 
 
 def build(
@@ -218,3 +260,47 @@ def info(directory: Path | None = None) -> list[dict]:
                 }
             )
     return rows
+
+
+def protocol_hashes(systems: list[str] | None = None) -> dict[str, str]:
+    """``system/split/protocol`` -> the observation hash of every derived test set of the
+    sweep grids (``pidm_bench.data.protocols.GRIDS``), drawn from the frozen truth."""
+    from pidm_bench.data.api import load_test_set
+    from pidm_bench.data.protocols import GRIDS
+
+    return {
+        f"{system}/{split}/{protocol}": load_test_set(system, split, protocol).sha256
+        for system in systems or list(SYSTEM_NAMES)
+        for split in TEST_SPLITS
+        for protocol in GRIDS["all"]
+        if protocol != DEFAULT_PROTOCOL
+    }
+
+
+def freeze_protocols(directory: Path | None = None) -> Path:
+    """Write ``protocols.json`` beside the manifest: the committed hash of every derived test
+    set, against which each later derivation is checked."""
+    from pidm_bench.data.api import PROTOCOL_HASHES
+
+    path = (directory or datasets_dir()) / PROTOCOL_HASHES
+    path.write_text(json.dumps(protocol_hashes(), indent=1, sort_keys=True) + "\n")
+    return path
+
+
+def verify_protocols(directory: Path | None = None) -> list[str]:
+    """One line per derived test set whose observations differ from ``protocols.json``."""
+    from pidm_bench.data.api import PROTOCOL_HASHES
+
+    path = (directory or datasets_dir()) / PROTOCOL_HASHES
+    if not path.is_file():
+        return [f"{path}: missing; write it with 'pidm-bench datasets freeze-protocols'"]
+    expected = json.loads(path.read_text())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the lines below say it
+        found = protocol_hashes()
+    return [
+        f"{key}: derived observations {found.get(key, 'missing')[:12]} differ from the committed "
+        f"{digest[:12]} (another numpy or CPU rounding the draws differently?)"
+        for key, digest in expected.items()
+        if found.get(key) != digest
+    ]

@@ -51,6 +51,13 @@ class TestSet:
     normalisation: Normalisation
     noise_std_norm: float
     sha256: str = ""
+    # partial observation: the observed state channels (D,) bool; None: all of them
+    channels: np.ndarray | None = None
+    # irregular times: each trial's observation times (N, K) and values, physical and
+    # normalised (N, K, D), NaN-padded to the longest trial; None on the grid
+    obs_times: np.ndarray | None = None
+    obs_y: np.ndarray | None = None
+    obs_y_norm: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.states)
@@ -61,6 +68,17 @@ def sha256_file(path: Path) -> str:
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
             digest.update(block)
+    return digest.hexdigest()
+
+
+def observation_hash(ts: TestSet, parent_sha256: str) -> str:
+    """The sha256 of what a derived test set adds to its frozen parent: the protocol's name,
+    the mask, the observations (and off-grid times). It identifies the derived set the way a
+    file sha256 identifies a frozen one, independently of the Parquet writer's bytes."""
+    digest = hashlib.sha256(f"{parent_sha256}:{ts.protocol}".encode())
+    for array in (ts.mask, ts.y_norm, ts.obs_times, ts.obs_y_norm):
+        if array is not None:
+            digest.update(np.ascontiguousarray(np.nan_to_num(array, nan=-9.0e99), dtype=np.float64).tobytes())
     return digest.hexdigest()
 
 
@@ -92,10 +110,15 @@ def write_test_set(path: Path, ts: TestSet, extra_metadata: dict) -> None:
     ):
         columns[key] = np.repeat(np.asarray(values, dtype=np.int64), length)
     table = pa.table(columns)
+    if ts.obs_times is not None:
+        raise DatasetError(
+            f"{ts.protocol}: observations off the sample grid do not fit the per-step file layout"
+        )
     metadata = {
         "system": ts.system.name,
         "split": ts.split,
         "protocol": ts.protocol,
+        "channels": None if ts.channels is None else ts.channels.tolist(),
         "noise_std_normalised": ts.noise_std_norm,
         "normalisation": ts.normalisation.to_dict(),
         "state_names": list(ts.system.state_names),
@@ -162,4 +185,5 @@ def read_test_set(path: Path, expected_sha256: str | None = None) -> TestSet:
         normalisation=Normalisation.from_dict(meta["normalisation"]),
         noise_std_norm=float(meta["noise_std_normalised"]),
         sha256=digest,
+        channels=None if meta.get("channels") is None else np.asarray(meta["channels"], dtype=bool),
     )

@@ -23,6 +23,7 @@ pass starts from the last one), with ``diverged`` in its diagnostics.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -37,9 +38,11 @@ from pidm_bench.interface import (
     TrainingData,
 )
 from pidm_bench.methods.ensemble import Climatology, FilterResult, FilterSettings, rts_smooth, run_filter
-from pidm_bench.methods.ensemble.filter import Forecast
 from pidm_bench.systems import System
 from pidm_bench.systems.base import VectorField
+
+# advances the members (b, N, n) of the batch's trials ``trials`` by a step ``dt``
+StepForecast = Callable[[np.ndarray, float, slice], np.ndarray]
 
 # RK4 sub-steps per 0.05 sample, stated for every system (`python benchmarks/bench_enkf.py
 # sweep --system NAME` measures them on the training and validation splits). On
@@ -143,22 +146,101 @@ class _EnsembleMethod(Method):
         clip = self.config["state_clip"]
         return x if clip is None else np.clip(x, -clip, clip)
 
-    def _filter(
-        self,
-        batch: ObservationBatch,
-        initial: np.ndarray,
-        forecast: Forecast,
-        rngs: list[np.random.Generator],
-        keep_gains: bool = False,
-    ) -> FilterResult:
-        settings = FilterSettings(
+    def _settings(self, keep_gains: bool) -> FilterSettings:
+        return FilterSettings(
             inflation=self.config["inflation"],
             regularisation=self.config["regularisation"],
             blowup_bound=self.config["blowup_factor"] * self.system.amplitude_bound,
             reset_jitter=self.config["reset_jitter"],
             keep_gains=keep_gains,
         )
-        return run_filter(initial, forecast, batch.y, batch.mask, batch.noise_std, rngs, settings)
+
+    def _assimilate(
+        self,
+        batch: ObservationBatch,
+        initial: np.ndarray,
+        forecast: StepForecast,
+        rngs: list[np.random.Generator],
+        smooth: bool = False,
+    ) -> tuple[FilterResult, np.ndarray | None]:
+        """The filter on the sample grid (and, with ``smooth``, the RTS smoothed means), from
+        ``initial`` (B, N, n); ``forecast(ensemble, dt, trials)`` advances the members of the
+        batch's ``trials`` by ``dt``. Observations off the grid (``batch.obs_times``) are
+        assimilated trial by trial on the union of the sample and observation times, and the
+        results read back at the samples."""
+        settings = self._settings(keep_gains=smooth)
+        if batch.obs_times is None:
+            result = run_filter(
+                initial,
+                lambda e: forecast(e, batch.dt, slice(None)),
+                batch.y,
+                batch.mask,
+                batch.noise_std,
+                rngs,
+                settings,
+                batch.channels,
+            )
+            return result, self._smoothed(result) if smooth else None
+        trials = [
+            self._off_grid(batch, b, initial[b : b + 1], forecast, rngs[b], settings)
+            for b in range(len(batch))
+        ]
+        results, smoothed = zip(*trials, strict=True)
+        joined = FilterResult(
+            *(np.concatenate([getattr(r, f) for r in results]) for f in ("mean_f", "mean_a")),
+            None,
+            *(
+                np.concatenate([getattr(r, f) for r in results])
+                for f in ("final", "resets", "analyses", "lost_at")
+            ),
+        )
+        return joined, np.concatenate(smoothed) if smooth else None
+
+    def _smoothed(self, result: FilterResult) -> np.ndarray:
+        return rts_smooth(result.mean_a, result.mean_f, result.gains, self.config["smoother_damping"])
+
+    def _off_grid(
+        self,
+        batch: ObservationBatch,
+        b: int,
+        initial: np.ndarray,
+        forecast: StepForecast,
+        rng: np.random.Generator,
+        settings: FilterSettings,
+    ) -> tuple[FilterResult, np.ndarray | None]:
+        """Trial ``b`` on the union of its sample and observation times."""
+        t_obs = batch.obs_times[b]
+        seen = np.isfinite(t_obs)
+        axis, where = np.unique(np.concatenate([batch.times, t_obs[seen]]), return_inverse=True)
+        at_samples, at_obs = where[: len(batch.times)], where[len(batch.times) :]
+        y = np.full((1, len(axis), batch.y.shape[-1]), np.nan)
+        y[0, at_obs] = batch.obs_y[b][seen]
+        mask = np.zeros((1, len(axis)), dtype=bool)
+        mask[0, at_obs] = True
+        steps = iter(np.diff(axis))  # run_filter forecasts once per step, in order
+        result = run_filter(
+            initial,
+            lambda e: forecast(e, float(next(steps)), slice(b, b + 1)),
+            y,
+            mask,
+            batch.noise_std,
+            [rng],
+            settings,
+            batch.channels,
+        )
+        smoothed = self._smoothed(result)[:, at_samples] if settings.keep_gains else None
+        lost = result.lost_at
+        sample_lost = np.where(lost >= 0, np.searchsorted(at_samples, lost), -1)
+        on_samples = FilterResult(
+            result.mean_f[:, at_samples],
+            result.mean_a[:, at_samples],
+            None,
+            result.final,
+            result.resets,
+            result.analyses,
+            sample_lost,
+        )
+        return on_samples, smoothed
 
     def _diagnostics(self, result: FilterResult) -> list[dict[str, Any]]:
         return [
@@ -177,19 +259,19 @@ class EnKF(_EnsembleMethod):
     """Stochastic EnKF with the true parameters (oracle); reconstruction = ensemble mean."""
 
     name = "enkf"
-    capabilities = Capabilities(oracle=True, trainable=True)
+    capabilities = Capabilities(oracle=True, trainable=True, partial_observation=True, irregular_times=True)
 
-    def _run(self, batch: ObservationBatch, keep_gains: bool) -> FilterResult:
+    def _run(self, batch: ObservationBatch, smooth: bool) -> tuple[FilterResult, np.ndarray | None]:
         rngs = self._rngs(batch)
         params = np.asarray(batch.true_params, dtype=float)[:, None, :]
 
-        def forecast(ensemble: np.ndarray) -> np.ndarray:
-            return self._propagate(ensemble, params, batch.dt)
+        def forecast(ensemble: np.ndarray, dt: float, trials: slice) -> np.ndarray:
+            return self._propagate(ensemble, params[trials], dt)
 
-        return self._filter(batch, self._initial_states(rngs), forecast, rngs, keep_gains)
+        return self._assimilate(batch, self._initial_states(rngs), forecast, rngs, smooth)
 
     def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
-        result = self._run(batch, keep_gains=False)
+        result, _ = self._run(batch, smooth=False)
         return Reconstruction(states=result.mean_a, diagnostics=self._diagnostics(result))
 
 
@@ -199,8 +281,7 @@ class EnKS(EnKF):
     name = "enks"
 
     def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
-        result = self._run(batch, keep_gains=True)
-        states = rts_smooth(result.mean_a, result.mean_f, result.gains, self.config["smoother_damping"])
+        result, states = self._run(batch, smooth=True)
         return Reconstruction(states=states, diagnostics=self._diagnostics(result))
 
 
@@ -209,7 +290,9 @@ class AugmentedEnKF(_EnsembleMethod):
     forecast), the paper code's EnKF; parameter estimate = final ensemble mean."""
 
     name = "enkf-aug"
-    capabilities = Capabilities(estimates_parameters=True, trainable=True)
+    capabilities = Capabilities(
+        estimates_parameters=True, trainable=True, partial_observation=True, irregular_times=True
+    )
 
     def _initial_params(self, rngs: list[np.random.Generator]) -> np.ndarray:
         """(B, N, P): training-range midpoint + N(0, (param_prior_std x width)^2)."""
@@ -218,21 +301,21 @@ class AugmentedEnKF(_EnsembleMethod):
         shape = (self.config["members"], len(ranges))
         return np.stack([ranges.mean(axis=1) + std * r.standard_normal(shape) for r in rngs])
 
-    def _run(self, batch: ObservationBatch, keep_gains: bool) -> FilterResult:
+    def _run(self, batch: ObservationBatch, smooth: bool) -> tuple[FilterResult, np.ndarray | None]:
         """The filter on the augmented ensemble (B, N, D + P), states first: the forecast
         propagates each member's state with its own parameters and keeps the parameters."""
         rngs = self._rngs(batch)
         initial = np.concatenate([self._initial_states(rngs), self._initial_params(rngs)], axis=-1)
         dim = self.system.state_dim
 
-        def forecast(ensemble: np.ndarray) -> np.ndarray:
+        def forecast(ensemble: np.ndarray, dt: float, trials: slice) -> np.ndarray:
             params = ensemble[..., dim:]
-            return np.concatenate([self._propagate(ensemble[..., :dim], params, batch.dt), params], axis=-1)
+            return np.concatenate([self._propagate(ensemble[..., :dim], params, dt), params], axis=-1)
 
-        return self._filter(batch, initial, forecast, rngs, keep_gains)
+        return self._assimilate(batch, initial, forecast, rngs, smooth)
 
     def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
-        result = self._run(batch, keep_gains=False)
+        result, _ = self._run(batch, smooth=False)
         dim = self.system.state_dim
         return Reconstruction(
             states=result.mean_a[..., :dim],
@@ -267,14 +350,8 @@ class AugmentedEnKS(AugmentedEnKF):
 
     name = "enks-aug"
 
-    def _smooth(self, batch: ObservationBatch) -> tuple[FilterResult, np.ndarray]:
-        """The augmented filter and its smoothed means (B, L, D + P)."""
-        result = self._run(batch, keep_gains=True)
-        damping = self.config["smoother_damping"]
-        return result, rts_smooth(result.mean_a, result.mean_f, result.gains, damping)
-
     def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
-        result, smoothed = self._smooth(batch)
+        result, smoothed = self._run(batch, smooth=True)
         dim = self.system.state_dim
         return Reconstruction(
             states=smoothed[..., :dim],

@@ -12,12 +12,23 @@ _NO_CONFIG = {"smoke": {}, "cpu": {}, "paper": {}}
 
 
 def _per_trial(batch: ObservationBatch, interpolate) -> Reconstruction:
-    """Apply ``interpolate(knot_times, knot_values (K, D), times) -> (L, D)`` to each trial."""
+    """Apply ``interpolate(knot_times, knot_values (K, D), times) -> (L, D)`` to each trial,
+    its knots the observed samples or, off the grid, its observation times."""
     out = np.empty(batch.y.shape)
     for b in range(len(batch)):
-        observed = batch.mask[b]
-        out[b] = interpolate(batch.times[observed], batch.y[b, observed], batch.times)
+        if batch.obs_times is None:
+            observed = batch.mask[b]
+            knots, values = batch.times[observed], batch.y[b, observed]
+        else:
+            seen = np.isfinite(batch.obs_times[b])
+            knots, values = batch.obs_times[b, seen], batch.obs_y[b, seen]
+        out[b] = interpolate(knots, values, batch.times)
     return Reconstruction(states=out)
+
+
+# Interpolation fills a channel only from its own observations: it cannot run on partial
+# observation, but takes observation times anywhere.
+_CAPABILITIES = Capabilities(irregular_times=True)
 
 
 class LinearInterp(Method):
@@ -25,7 +36,7 @@ class LinearInterp(Method):
     and last observed times."""
 
     name = "linear-interp"
-    capabilities = Capabilities()
+    capabilities = _CAPABILITIES
     profiles = _NO_CONFIG
 
     def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
@@ -42,7 +53,7 @@ class CubicSpline(Method):
     beyond the first and last observed times rather than extrapolated."""
 
     name = "cubic-spline"
-    capabilities = Capabilities()
+    capabilities = _CAPABILITIES
     profiles = _NO_CONFIG
 
     def reconstruct(self, batch: ObservationBatch) -> Reconstruction:

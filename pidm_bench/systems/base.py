@@ -58,6 +58,8 @@ class System:
     lambda_base: float
     canonical_params: tuple[float, ...]
     reference_mle: float | None = None
+    # the channels the partial-observation protocol observes (indices into state_names)
+    partial_channels: tuple[int, ...] = ()
     notes: dict[str, str] = field(default_factory=dict)
 
     @property

@@ -40,5 +40,6 @@ SYSTEM = System(
     lyapunov=LyapunovSettings(m=5, tau=2, min_tsep=25, tlen=75),
     lambda_base=1.5,
     canonical_params=(10.0, 28.0, 8.0 / 3.0),
+    partial_channels=(0, 1),  # the partial-observation protocol sees x1 and x2
     notes={"ood": "OOD ranges from the paper's code (the Lorenz63 OOD ranges)"},
 )

@@ -31,6 +31,7 @@ SYSTEM = System(
     lyapunov=LyapunovSettings(m=3, tau=2, min_tsep=25, tlen=75),
     lambda_base=2.0,
     canonical_params=(10.0, 28.0, 8.0 / 3.0),
+    partial_channels=(0,),  # the partial-observation protocol sees x only
     reference_mle=0.906,
     notes={"ood": "below the chaos threshold rho ~ 24.74 by design: many OOD orbits settle"},
 )

@@ -32,4 +32,7 @@ SYSTEM = System(
     lyapunov=LyapunovSettings(m=3, tau=2, min_tsep=25, tlen=75),
     lambda_base=0.1,
     canonical_params=(8.0,),
+    partial_channels=tuple(
+        range(0, 20, 2)
+    ),  # the partial-observation protocol sees every other variable: x01, x03, ..., x19
 )

@@ -38,4 +38,5 @@ SYSTEM = System(
     lyapunov=LyapunovSettings(m=3, tau=5, min_tsep=100, tlen=100),
     lambda_base=0.5,
     canonical_params=(0.14, 0.10),
+    partial_channels=(0,),  # the partial-observation protocol sees x only
 )

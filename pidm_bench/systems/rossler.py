@@ -31,5 +31,6 @@ SYSTEM = System(
     lyapunov=LyapunovSettings(m=3, tau=1, min_tsep=300, tlen=300),
     lambda_base=2.0,
     canonical_params=(0.2, 0.2, 5.7),
+    partial_channels=(0, 1),  # the partial-observation protocol sees x and y
     reference_mle=0.071,
 )

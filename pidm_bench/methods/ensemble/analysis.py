@@ -3,9 +3,10 @@
 Burgers, van Leeuwen and Evensen (1998); Evensen (2009), "Data Assimilation: the Ensemble
 Kalman Filter"; paper eq. (enkf). Every member is pulled towards its own perturbed copy of
 the observation with the Kalman gain built from the ensemble covariance. The observation
-operator selects the first ``m`` components of the ensemble vector (the state channels; in
-the augmented filter the parameters follow them and are updated through their sample
-cross-covariance with the state).
+operator selects components of the ensemble vector: the first ``m`` (the state channels;
+in the augmented filter the parameters follow them and are updated through their sample
+cross-covariance with the state), or, under partial observation, the observed channels
+only (the unobserved ones are updated through their cross-covariance too).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ def perturbed_obs_analysis(
     noise: np.ndarray,
     inflation: float = 1.0,
     regularisation: float = 0.0,
+    observed: np.ndarray | None = None,
 ) -> np.ndarray:
     """One analysis of ``b`` trials at once; returns the analysis ensemble (b, N, n).
 
@@ -30,20 +32,22 @@ def perturbed_obs_analysis(
     'PertObs' does), so the analysis mean is exactly the Kalman update of the forecast
     mean with the sample covariance P^f. ``inflation`` multiplies the analysis anomalies
     (x^a_i <- mean^a + infl (x^a_i - mean^a)); ``regularisation`` adds eps I to P^f before
-    the gain (the paper's eps_reg).
+    the gain (the paper's eps_reg). ``observed`` (m,) names the components the m
+    observations are of (partial observation); default the first m.
     """
     n_members, n_comp = ensemble.shape[1:]
     m = y.shape[-1]
+    h = np.arange(m) if observed is None else np.asarray(observed)
     anomalies = ensemble - ensemble.mean(axis=1, keepdims=True)
     cov = np.einsum("bin,bik->bnk", anomalies, anomalies) / (n_members - 1)
     if regularisation:
         cov = cov + regularisation * np.eye(n_comp)
-    innovation_cov = cov[:, :m, :m] + np.einsum("bi,ij->bij", obs_std**2, np.eye(m))
-    # K^T = S^-1 H P^f since S and P^f are symmetric; H P^f is the first m rows of P^f.
-    gain_t = np.linalg.solve(innovation_cov, cov[:, :m, :])
+    innovation_cov = cov[:, h][:, :, h] + np.einsum("bi,ij->bij", obs_std**2, np.eye(m))
+    # K^T = S^-1 H P^f since S and P^f are symmetric; H P^f is the observed rows of P^f.
+    gain_t = np.linalg.solve(innovation_cov, cov[:, h, :])
     eta = noise * obs_std[:, None, :]
     eta -= eta.mean(axis=1, keepdims=True)
-    innovations = y[:, None, :] + eta - ensemble[..., :m]
+    innovations = y[:, None, :] + eta - ensemble[..., h]
     analysis = ensemble + innovations @ gain_t
     mean = analysis.mean(axis=1, keepdims=True)
     return mean + inflation * (analysis - mean)

@@ -59,15 +59,18 @@ def run_filter(
     obs_std: np.ndarray,
     rngs: Sequence[np.random.Generator],
     settings: FilterSettings,
+    channels: np.ndarray | None = None,
 ) -> FilterResult:
     """Assimilate observations ``y`` (B, L, m) of the first m components where ``mask``
     (B, L) is set, starting from ``initial`` (B, N, n) at step 0 (analysed there too if
     observed). ``forecast`` maps an ensemble (B, N, n) one step ahead; ``obs_std`` (m,) or
     (B, m) is the observation noise std; ``rngs`` holds one generator per trial, so a
-    trial's result does not depend on its batch."""
+    trial's result does not depend on its batch. ``channels`` (m,) bool marks the observed
+    state channels under partial observation (default all); ``y`` is NaN in the others."""
     n_trials, n_members, n_comp = initial.shape
     n_steps, m = mask.shape[1], y.shape[-1]
     obs_std = np.broadcast_to(np.asarray(obs_std, dtype=float), (n_trials, m))
+    seen = np.arange(m) if channels is None else np.flatnonzero(channels)
     mean_f = np.empty((n_trials, n_steps, n_comp))
     mean_a = np.empty((n_trials, n_steps, n_comp))
     gains = np.full((n_trials, n_steps - 1, n_comp, n_comp), np.nan) if settings.keep_gains else None
@@ -86,14 +89,15 @@ def run_filter(
         mean_f[:, k] = mean_a[:, k] = ensemble.sum(axis=1) / n_members
         observed = np.flatnonzero(mask[:, k] & (lost_at < 0))
         if observed.size:
-            noise = np.stack([rngs[b].standard_normal((n_members, m)) for b in observed])
+            noise = np.stack([rngs[b].standard_normal((n_members, len(seen))) for b in observed])
             ensemble[observed] = perturbed_obs_analysis(
                 ensemble[observed],
-                y[observed, k],
-                obs_std[observed],
+                y[observed, k][:, seen],
+                obs_std[observed][:, seen],
                 noise,
                 settings.inflation,
                 settings.regularisation,
+                seen,
             )
             mean_a[observed, k] = ensemble[observed].sum(axis=1) / n_members
             analyses[observed] += 1
