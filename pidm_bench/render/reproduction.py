@@ -285,8 +285,7 @@ def timing_section(paper: dict, frame: pd.DataFrame) -> Section:
         rows,
         ["Ours: batch wall time / batch size on the machine in each record's provenance (2 CPU cores)."],
         "Different hardware and samplers (the paper: 1000 DDPM steps on a P100; ours: the cpu profile's "
-        "strided "
-        "sampler on a CPU): the ratio is not a test of the paper's timing.",
+        "strided sampler on a CPU): the ratio is not a test of the paper's timing.",
     )
 
 
@@ -316,8 +315,7 @@ def write_reproduction(
         verdict_rows(frame, ablation, load_cards(out_dir)),
         [
             "Effect sizes: ratio of mean RMSE over the same trials (< 1: the first method is more accurate) "
-            "with "
-            "a paired BCa bootstrap 95% CI; 'better' needs the CI below 1 and the paired Wilcoxon test "
+            "with a paired BCa bootstrap 95% CI; 'better' needs the CI below 1 and the paired Wilcoxon test "
             "(Holm-adjusted within the claim) below 0.05.",
             "Our pidm-dp, pure-ai, csdi, gru-ode and esn ran at the cpu profile, each tuned by the same "
             "procedure and budget on validation only (docs/tuning.md); enkf and enks are oracles (given the "

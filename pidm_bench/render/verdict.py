@@ -138,12 +138,10 @@ def claim_beats_enkf_on_stiff_and_hyperchaotic(frame: pd.DataFrame) -> Claim:
         verdict = HOLDS if all(_better(p) for p in results) else FAILS
     return Claim(
         "PIDM-DP decisively outperforms the EnKF on the stiff (Rabinovich-Fabrikant) and hyperchaotic "
-        "(Hyper5D) "
-        "systems",
+        "(Hyper5D) systems",
         "abstract; Table grand summary; conclusion",
         "RMSE ratio pidm-dp / enkf (the text's oracle EnKF), paired over 30 trials, Holm over the 4 "
-        "conditions; "
-        f"against enkf-aug (the code's EnKF): {_tally(aug)}",
+        f"conditions; against enkf-aug (the code's EnKF): {_tally(aug)}",
         f"{_effects(results)}; pidm-dp {_tally(results)}",
         verdict,
         "tables/grand_summary",
@@ -202,8 +200,7 @@ def claim_physics_necessary(frame: pd.DataFrame) -> Claim:
         "trajectories",
         "conclusion",
         "RMSE ratio pidm-dp / pure-ai (the same network and data guidance, without the DP-RK45 term) on RF "
-        "and "
-        f"Hyper5D; on all 10 conditions pidm-dp is {_tally(everywhere)}",
+        f"and Hyper5D; on all 10 conditions pidm-dp is {_tally(everywhere)}",
         f"{_effects(results)}; {_tally(results)}",
         verdict,
         "tables/grand_summary",
@@ -384,16 +381,23 @@ def claim_smooth_systems_favour_enkf(frame: pd.DataFrame) -> Claim:
     )
 
 
+def _no_card(claim: str, source: str, system: str) -> Claim:
+    """The line of a claim about a system's dynamics when its card has not been rendered."""
+    return Claim(
+        claim,
+        source,
+        "the dynamics card (pidm-bench dynamics) has not been rendered",
+        MISSING_EFFECT,
+        UNKNOWN,
+        f"dynamics/{system}",
+    )
+
+
 def claim_hyperchaotic(cards: dict[str, dict]) -> Claim:
     card = cards.get("hyper5d")
     if not card:
-        return Claim(
-            "Hyper5D is hyperchaotic (two positive Lyapunov exponents)",
-            "section systems",
-            "the dynamics card (pidm-bench dynamics) has not been rendered",
-            MISSING_EFFECT,
-            UNKNOWN,
-            "dynamics/hyper5d",
+        return _no_card(
+            "Hyper5D is hyperchaotic (two positive Lyapunov exponents)", "section systems", "hyper5d"
         )
     canonical = card.get("canonical", {})
     positive = canonical.get("n_positive")
@@ -408,9 +412,8 @@ def claim_hyperchaotic(cards: dict[str, dict]) -> Claim:
         "The 5-D system is hyperchaotic: two positive Lyapunov exponents (the premise of the claims about "
         "hyperchaotic systems)",
         "sections systems, results, conclusion",
-        "the full Lyapunov spectrum by the QR (Benettin) method at the canonical parameters and on each of "
-        "the "
-        "60 test trajectories (dynamics card)",
+        "the full Lyapunov spectrum by the QR (Benettin) method at the canonical parameters and on each "
+        "of the 60 test trajectories (dynamics card)",
         f"canonical: {positive} positive exponents (largest {spectrum}); test trajectories {labels}",
         verdict,
         "dynamics/hyper5d",
@@ -420,13 +423,10 @@ def claim_hyperchaotic(cards: dict[str, dict]) -> Claim:
 def claim_stiff(cards: dict[str, dict]) -> Claim:
     card = cards.get("rabinovich_fabrikant")
     if not card:
-        return Claim(
+        return _no_card(
             "Rabinovich-Fabrikant is stiff, with Jacobian eigenvalues of order 10^3",
             "abstract; section systems",
-            "the dynamics card (pidm-bench dynamics) has not been rendered",
-            MISSING_EFFECT,
-            UNKNOWN,
-            "dynamics/rabinovich_fabrikant",
+            "rabinovich_fabrikant",
         )
     radii = [
         t["stiffness"]["radius_max"]
@@ -455,8 +455,7 @@ def claim_stiff(cards: dict[str, dict]) -> Claim:
         "linear guidance schedule and of the claims about stiff systems)",
         "abstract; sections systems and guidance",
         "the Jacobian's eigenvalues along the 60 test trajectories (dynamics card): the largest modulus, "
-        "and the "
-        "median stiffness ratio max|Re mu| / min|Re mu|",
+        "and the median stiffness ratio max|Re mu| / min|Re mu|",
         f"largest eigenvalue modulus {largest:.1f} over all test windows; median stiffness ratio "
         f"{np.median(ratios):.1f} (median over trials)",
         HOLDS if largest >= 100 else FAILS,
