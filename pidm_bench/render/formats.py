@@ -144,8 +144,9 @@ def _site_root(out_dir: Path) -> Path:
 
 @dataclass
 class Section:
-    """One part of a rendered document: a heading, an optional paragraph, a table and its
-    notes. ``key`` names it in labels and anchors."""
+    """One part of a rendered document: a heading, an optional paragraph, an optional figure
+    (an SVG path relative to the document, shown in the Markdown and HTML; LaTeX has no SVG),
+    a table and its notes. ``key`` names it in labels and anchors."""
 
     key: str
     title: str
@@ -153,6 +154,7 @@ class Section:
     rows: list[list[str]]
     notes: list[str] = field(default_factory=list)
     intro: str = ""
+    figure: str = ""
 
 
 def write_document(
@@ -169,6 +171,8 @@ def write_document(
         if s.intro:
             md.append(s.intro + "\n")
             tex.append(escape(s.intro) + "\n")
+        if s.figure:
+            md.append(f"![{s.title}]({s.figure})\n")
         md.append(tabulate(s.rows, headers=s.headers, tablefmt="github") + "\n")
         if s.notes:
             md.append("\n".join(f"- {n}" for n in s.notes) + "\n")

@@ -193,8 +193,12 @@ def grid_figure(frame: pd.DataFrame, path: Path) -> Path | None:
                 ax.set_ylabel(f"{system}\nRMSE (physical units)")
             if i == len(SYSTEM_NAMES) - 1:
                 ax.set_xlabel("observed steps (%)")
-    handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncol=min(6, len(labels)))
+    lines = {}
+    for ax in axes.flat:
+        handles, labels = ax.get_legend_handles_labels()
+        lines.update(zip(labels, handles, strict=True))
+    if lines:
+        fig.legend(list(lines.values()), list(lines), loc="outside lower center", ncol=min(6, len(lines)))
     return _save(fig, path)
 
 
@@ -210,11 +214,15 @@ def write_grid(results_dir: Path, profile: str, out_dir: Path) -> list[Path]:
             ["No sweep results yet: run 'pidm-bench sweep --method M --grid all'."],
         )
     figure = grid_figure(frame, out_dir / "figures" / "grid_rmse.svg")
-    sections = [winners_section(frame), partial_section(frame)]
-    sections += [protocol_section(frame, p) for p in GRIDS["all"] if (frame.protocol == p).any()]
-    notes = [f"profile {profile}; the paper's point is obs10-noise05."]
+    winning = winners_section(frame)
     if figure is not None:
-        notes.append(f"Figure: {figure.relative_to(out_dir)} (RMSE against observed fraction).")
+        winning.figure = figure.relative_to(out_dir).as_posix()
+    sections = [winning, partial_section(frame)]
+    sections += [protocol_section(frame, p) for p in GRIDS["all"] if (frame.protocol == p).any()]
+    notes = [
+        f"profile {profile}; the paper's point is obs10-noise05. Figure: mean RMSE against the observed "
+        "fraction, a panel per system (rows) and noise level (columns), one line per method."
+    ]
     return [
         *write_document(out_dir, "grid", "The observation grid", sections, notes),
         *([figure] if figure else []),

@@ -158,6 +158,7 @@ def write_leaderboard(
     HTML pages, figures and cost table)."""
     # the site is built from this module's rows: imported here, not at the top, to keep the
     # two modules importable in either order
+    from pidm_bench.render.grid import write_grid
     from pidm_bench.render.site import write_site
 
     records = load_records(results_dir, profile)
@@ -187,6 +188,7 @@ def write_leaderboard(
         )
         stats.to_csv(out_dir / "leaderboard_stats.csv", index=False)
         paths.append(out_dir / "leaderboard_stats.csv")
+    paths += write_grid(results_dir, profile, out_dir)  # before the site, whose index links it
     return paths + write_site(
         results_dir, profile, out_dir, reference, records=records, stats=stats, notes=notes
     )
