@@ -119,14 +119,19 @@ def _worse(p: Paired) -> bool:
 
 
 def _tally(results: list[Paired]) -> str:
+    if not results:
+        return "no paired records"
     better = sum(_better(p) for p in results)
     worse = sum(_worse(p) for p in results)
     return f"better on {better}, worse on {worse}, tied on {len(results) - better - worse} of {len(results)}"
 
 
-def _effects(results: list[Paired], limit: int = 4) -> str:
+def _effects(results: list[Paired], who: str = "", limit: int = 4) -> str:
+    """The first ``limit`` effects and the tally of all, or a dash without paired records."""
+    if not results:
+        return MISSING_EFFECT
     shown = "; ".join(p.text() for p in results[:limit])
-    return shown + ("; ..." if len(results) > limit else "")
+    return shown + ("; ..." if len(results) > limit else "") + f"; {who}{_tally(results)}"
 
 
 def claim_beats_enkf_on_stiff_and_hyperchaotic(frame: pd.DataFrame) -> Claim:
@@ -142,7 +147,7 @@ def claim_beats_enkf_on_stiff_and_hyperchaotic(frame: pd.DataFrame) -> Claim:
         "abstract; Table grand summary; conclusion",
         "RMSE ratio pidm-dp / enkf (the text's oracle EnKF), paired over 30 trials, Holm over the 4 "
         f"conditions; against enkf-aug (the code's EnKF): {_tally(aug)}",
-        f"{_effects(results)}; pidm-dp {_tally(results)}",
+        _effects(results, "pidm-dp "),
         verdict,
         "tables/grand_summary",
     )
@@ -201,7 +206,7 @@ def claim_physics_necessary(frame: pd.DataFrame) -> Claim:
         "conclusion",
         "RMSE ratio pidm-dp / pure-ai (the same network and data guidance, without the DP-RK45 term) on RF "
         f"and Hyper5D; on all 10 conditions pidm-dp is {_tally(everywhere)}",
-        f"{_effects(results)}; {_tally(results)}",
+        _effects(results),
         verdict,
         "tables/grand_summary",
     )
@@ -361,7 +366,7 @@ def claim_against_strongest_non_oracle(frame: pd.DataFrame) -> Claim:
         "conclusion",
         f"RMSE ratio pidm-dp / {strongest} (the strongest baseline that is not handed the parameters: "
         "the augmented ensemble smoother) on all 10 conditions",
-        f"{_effects(results)}; pidm-dp {_tally(results)}",
+        _effects(results, "pidm-dp "),
         verdict,
         "leaderboard",
     )
@@ -375,7 +380,7 @@ def claim_smooth_systems_favour_enkf(frame: pd.DataFrame) -> Claim:
         "On the smooth, well-conditioned systems (Lorenz, Rossler) the EnKF oracle holds an advantage",
         "Table grand summary caption",
         "RMSE ratio enkf / pidm-dp on Lorenz-63 and Rossler",
-        f"{_effects(results)}; enkf {_tally(results)}",
+        _effects(results, "enkf "),
         verdict,
         "tables/grand_summary",
     )
