@@ -136,8 +136,8 @@ class SystemPage:
         name = self.system.name
         if card is None:
             missing = (
-                f"No dynamics card for {name}: pidm_bench.dynamics.write_dynamics_cards writes it to "
-                f"dynamics/{name}.json and .md in the site's folder."
+                f"No dynamics card for {name}: 'pidm-bench dynamics --system {name} --out OUT' writes it to "
+                f"OUT/dynamics/{name}.json and .md, OUT being this site's folder."
             )
             return Section("dynamics", "Dynamics", [Text(missing)])
         blocks: list[Block] = []
