@@ -297,6 +297,32 @@ def _times(frame: pd.DataFrame, method: str, system: str) -> np.ndarray:
     )
 
 
+def floor_section(stats: pd.DataFrame) -> Section:
+    """Where a method is above the better interpolation floor, with the evidence of why."""
+    headers = ["method", "beats the floor on", "below the floor on"]
+    rows = []
+    if not stats.empty:
+        judged = stats.dropna(subset=["below_floor"])
+        for method, g in judged.groupby("method"):
+            below = g[g.below_floor == 1.0]
+            where = ", ".join(f"{r.system} {r.split}" for r in below.itertuples()) or "none"
+            rows.append([method, f"{int((g.below_floor == 0).sum())} of {len(g)}", where])
+    return Section(
+        "floors",
+        "Methods against the interpolation floors",
+        headers,
+        rows,
+        [
+            "The floor of a condition is the better of linear-interp and cubic-spline there (mean RMSE).",
+            "Why a learned method stays below it is shown, on validation trials, in docs/tuning.md: its "
+            "error "
+            "by distance to the nearest observation and its learning curve over the training budget.",
+        ],
+        "A learned method below the floor on a condition does worse than drawing a line between the "
+        "observations: it is marked in every table.",
+    )
+
+
 def write_reproduction(
     results_dir: Path, profile: str, out_dir: Path, require_clean: bool = False
 ) -> list[Path]:
@@ -335,6 +361,7 @@ def write_reproduction(
         sysid_section(paper, frame),
         ablation_section(paper, ablation),
         timing_section(paper, frame),
+        floor_section(stats),
     ]
     footnotes = [
         f"[{mark}] {column} -> our {method}: {note}" for column, (method, mark, note) in COLUMN_NOTES.items()

@@ -373,13 +373,16 @@ def claim_against_strongest_non_oracle(frame: pd.DataFrame) -> Claim:
 
 
 def claim_smooth_systems_favour_enkf(frame: pd.DataFrame) -> Claim:
-    smooth = [("lorenz63", "id"), ("lorenz63", "ood"), ("rossler", "id"), ("rossler", "ood")]
+    smooth = [(s, split) for s in ("lorenz63", "rossler", "lorenz96") for split in ("id", "ood")]
     results = _compare(frame, "enkf", "pidm-dp", smooth)
-    verdict = UNKNOWN if len(results) < 4 else (HOLDS if all(_better(p) for p in results) else FAILS)
+    verdict = (
+        UNKNOWN if len(results) < len(smooth) else (HOLDS if all(_better(p) for p in results) else FAILS)
+    )
     return Claim(
-        "On the smooth, well-conditioned systems (Lorenz, Rossler) the EnKF oracle holds an advantage",
-        "Table grand summary caption",
-        "RMSE ratio enkf / pidm-dp on Lorenz-63 and Rossler",
+        "On the smooth, well-conditioned systems (Lorenz, Rossler) and on Lorenz-96 the EnKF oracle holds an "
+        "advantage over PIDM-DP",
+        "Table grand summary caption; results, smooth and high-dimensional systems",
+        "RMSE ratio enkf / pidm-dp on Lorenz-63, Rossler and Lorenz-96",
         _effects(results, "enkf "),
         verdict,
         "tables/grand_summary",
