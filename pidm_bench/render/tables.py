@@ -52,7 +52,7 @@ def rmse_table(
 
 
 def lyapunov_rows(stats: pd.DataFrame, split: str) -> tuple[list[str], list[list[str]]]:
-    methods = ["pidm-dp", "pure-ai", "ddpm-prior", "enkf", "enks"]
+    methods = ["pidm-dp", "pure-ai", "ddpm-prior", "enkf", "enkf-aug", "enks", "enks-aug"]
     headers = ["system", "ground truth", *methods]
     rows = []
     for system in SYSTEM_NAMES:
@@ -159,7 +159,18 @@ def regime_rows(records: list[dict], cards: dict[str, dict]) -> tuple[list[str],
 
 def timing_rows(records: list[dict]) -> tuple[list[str], list[list[str]]]:
     frame = latest(records_frame(records))
-    methods = ["pidm-dp", "pure-ai", "ddpm-prior", "enkf", "enks", "csdi", "gru-ode", "esn"]
+    methods = [
+        "pidm-dp",
+        "pure-ai",
+        "ddpm-prior",
+        "enkf",
+        "enkf-aug",
+        "enks",
+        "enks-aug",
+        "csdi",
+        "gru-ode",
+        "esn",
+    ]
     headers = ["system", *[f"{m} (s)" for m in methods]]
     rows = []
     for system in SYSTEM_NAMES:
