@@ -23,6 +23,7 @@ from pidm_bench.render.formats import write_index
 from pidm_bench.results import DEFAULT_RESULTS
 from pidm_bench.runner import DEFAULT_RETRIES
 from pidm_bench.systems import SYSTEM_NAMES, get_system
+from pidm_bench.tuning.command import add_tune_parser
 
 
 class _Parser(argparse.ArgumentParser):
@@ -484,6 +485,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timeout", type=_SECONDS, default=DEFAULT_TIMEOUT_S, help="limit of every call, seconds")
     isolation_options(p)
     p.set_defaults(func=cmd_check_plugin, isolation=None)
+    add_tune_parser(sub)
     return parser
 
 

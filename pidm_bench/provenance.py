@@ -22,16 +22,31 @@ def config_hash(config: Any) -> str:
     return hashlib.sha256(json.dumps(config, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
+# the official records' folder, written by the official run (leaderboard/reproduce.sh)
+RESULTS_IN_TREE = "leaderboard/results"
+PACKAGE_ROOT = Path(__file__).resolve().parents[1]
+
+
 @cache
-def git_commit() -> str:
-    """The checkout's commit (with ``-dirty`` when it has uncommitted changes), or 'unknown'."""
-    root = Path(__file__).resolve().parents[1]
+def git_commit(root: Path = PACKAGE_ROOT) -> str:
+    """The checkout's commit (with ``-dirty`` when it has uncommitted changes), or 'unknown'.
+
+    The official records' folder is left out of the check: an official run appends to it,
+    and its own records are not the code that made them."""
     try:
         head = subprocess.run(
             ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10, check=True
         ).stdout.strip()
         dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
+            [
+                "git",
+                "status",
+                "--porcelain",
+                "--untracked-files=no",
+                "--",
+                ".",
+                f":(exclude){RESULTS_IN_TREE}",
+            ],
             cwd=root,
             capture_output=True,
             text=True,

@@ -183,7 +183,8 @@ def test_tex_source(tex_files: list[Path]) -> None:
         assert depth == 0, f"{path.name}: unbalanced braces"
         assert bare.count("$") % 2 == 0, f"{path.name}: unbalanced math"
         # a table is labelled tab:<stem>, each table of a document tab:<stem>-<section>
-        assert re.search(rf"\\label{{tab:{re.escape(path.stem)}(-[\w.:-]+)?}}", source), f"{path.name}: no label"
+        label = rf"\\label{{tab:{re.escape(path.stem)}(-[\w.:-]+)?}}"
+        assert re.search(label, source), f"{path.name}: no label"
         for part in (
             r"\begin{table}",
             r"\caption{",

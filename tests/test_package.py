@@ -176,8 +176,10 @@ def test_a_bundle_merges_once_and_a_tampered_or_partial_one_is_refused(full_run,
     assert not (tmp_path / "other" / "smoke").exists()
 
 
-def test_dask_workers_fit_and_score_like_a_local_run(results_dir, tmp_path):
+def test_dask_workers_fit_and_score_like_a_local_run(results_dir, tmp_path, monkeypatch):
     distributed = pytest.importorskip("distributed")
+    # Dask's nanny gives each worker one OpenMP thread; torch's sums depend on the thread count
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
     local = _evaluate("pidm-dp", tmp_path / "local", systems=["rossler"], trials=2)
     with (
         distributed.LocalCluster(
@@ -194,7 +196,8 @@ def test_dask_workers_fit_and_score_like_a_local_run(results_dir, tmp_path):
 
 def test_the_wheel_runs_from_any_folder_without_a_top_level_methods_package(tmp_path):
     source = tmp_path / "source"  # a copy: building in place would leave build/ in the checkout
-    shutil.copytree(ROOT, source, ignore=shutil.ignore_patterns(".git", ".cache", "leaderboard", "build", "*.egg-info"))
+    skipped = shutil.ignore_patterns(".git", ".cache", "leaderboard", "build", "*.egg-info")
+    shutil.copytree(ROOT, source, ignore=skipped)
     wheels = tmp_path / "wheels"
     subprocess.run(
         [

@@ -206,6 +206,26 @@ def test_a_trial_does_not_depend_on_its_batch(observed):
     torch.testing.assert_close(runs[0][1], runs[1][0], rtol=1e-7, atol=1e-7)
 
 
+@pytest.mark.parametrize(("mse", "fires"), [(5e4, True), (5e3, False)])
+def test_the_physics_cutoff_compares_the_mse_not_its_log(observed, mse, fires):
+    # L_phy = log(1 + MSE) stays below 89 in float32: a cutoff on L_phy itself never fired
+    batch, _ = observed
+
+    class ConstantResidual(GuidanceLoss):
+        def physics(self, x0_hat: torch.Tensor) -> torch.Tensor:
+            return torch.full((len(x0_hat),), float(np.log1p(mse)), dtype=x0_hat.dtype) + 0 * x0_hat.sum()
+
+    torch.manual_seed(0)
+    net = UNet1D(6, widths=(8, 16, 16), time_dim=16, heads=2).requires_grad_(False)
+    settings = SamplerSettings(kind="strided", steps=6, lambda_base=2.0, phy_cutoff=1e4)
+    loss = ConstantResidual.from_observations(SYSTEM, batch.normalisation, batch.dt, batch.y_norm, batch.mask)
+    out = GuidedSampler(net, Schedule(), settings).sample(
+        (6, 1000), [torch_generator(s) for s in batch.seeds], loss
+    )
+    expected = 6 if fires else 0  # lambda(t) = lambda_base (1 - t/T) > 0 at each of the 6 steps
+    assert out.counts["guidance_phy_cutoff"].tolist() == [expected] * N_TRIALS
+
+
 def test_variants_share_one_network_and_lambda_base_overrides():
     ids = {
         cls.name: cls(SYSTEM, cls.default_config("cpu", SYSTEM)).fit_identity()

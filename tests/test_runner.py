@@ -225,3 +225,24 @@ def test_a_whole_number_override_of_a_float_setting_names_the_profiles_configura
         CSDI.configure("cpu", system, {"progress": True})
     with pytest.raises(ConfigError, match="epochs takes a value of type int"):
         CSDI.configure("cpu", system, parse_overrides(["epochs=abc"]))
+
+
+def test_a_tree_is_dirty_for_its_code_but_not_for_the_official_records_it_appends(tmp_path):
+    from pidm_bench.provenance import RESULTS_IN_TREE, git_commit
+
+    def git(*args: str) -> None:
+        subprocess.run(["git", *args], cwd=tmp_path, check=True, capture_output=True)
+
+    records = tmp_path / RESULTS_IN_TREE / "cpu" / "m" / "lorenz63-id.jsonl"
+    records.parent.mkdir(parents=True)
+    records.write_text("{}\n")
+    (tmp_path / "code.py").write_text("x = 1\n")
+    git("init", "-q")
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "c")
+    with records.open("a") as f:
+        f.write("{}\n")  # the official run appending its records
+    clean = git_commit.__wrapped__(tmp_path)
+    assert len(clean) == 40 and not clean.endswith("-dirty")
+    (tmp_path / "code.py").write_text("x = 2\n")
+    assert git_commit.__wrapped__(tmp_path) == clean + "-dirty"

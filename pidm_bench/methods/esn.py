@@ -40,6 +40,7 @@ import scipy.sparse.linalg
 
 from pidm_bench.interface import Capabilities, Method, ObservationBatch, Reconstruction, TrainingData
 from pidm_bench.methods.common.observations import observe_split
+from pidm_bench.tuning.space import FloatRange, IntRange
 
 _SHARED = {
     "units": 500,
@@ -52,6 +53,17 @@ _SHARED = {
     "seed": 0,
 }
 
+# What ``pidm-bench tune`` searches (docs/tuning.md): the reservoir and the training set's
+# size (input scale, training noise and ridge are chosen inside ``fit`` from its grids, on
+# val[:n_val]). At most 1000 units of 100 trajectories keeps a fit near 2 GB of memory.
+SEARCH_SPACE: dict[str, Any] = {
+    "units": IntRange(100, 1000, step=100),
+    "spectral_radius": FloatRange(0.5, 1.2),
+    "leak": FloatRange(0.1, 1.0),
+    "density": FloatRange(0.01, 0.2, log=True),
+    "n_train": IntRange(20, 100, step=10),
+}
+
 
 def _candidate_label(key: tuple[float, float, float]) -> str:
     """The validation-score label of an (input scale, training noise, ridge) candidate."""
@@ -62,8 +74,10 @@ class ESN(Method):
     """Echo state network with a ridge readout, closed loop with observation substitution."""
 
     name = "esn"
-    version = "2"
-    capabilities = Capabilities(trainable=True)
+    version = "3"
+    # partial observation: the unobserved channels are always the network's own prediction
+    capabilities = Capabilities(trainable=True, partial_observation=True)
+    search_space = SEARCH_SPACE
     profiles = {
         "smoke": {
             **_SHARED,
@@ -74,8 +88,14 @@ class ESN(Method):
             "noise_grid": [0.0, 0.02],
             "ridge_grid": [1e-6, 1e-2],
         },
+        # the best trial of the Lorenz-63 study (docs/tuning.md; leaderboard/tuning/
+        # esn-lorenz63.json: trial 8, validation score 5.12, 105 CPU-s of training)
         "cpu": {
             **_SHARED,
+            "units": 1000,
+            "spectral_radius": 0.594,
+            "leak": 0.606,
+            "density": 0.0192,
             "n_train": 50,
             "n_val": 20,
             "input_scale_grid": [0.1, 0.5],
@@ -145,9 +165,12 @@ class ESN(Method):
     ) -> np.ndarray:
         """Reconstruction (B, L, D), normalised: the network starts from r = 0 at each trial's
         first observation and feeds back its own prediction except where an observation
-        exists; before the first observation the first observed value is held."""
+        exists (per entry: ``mask`` is (B, L) for whole observed steps or (B, L, D) for
+        observed entries, as under partial observation); before the first observation the
+        first observed value is held."""
         n_trials, n_steps, _ = y_norm.shape
-        first = mask.argmax(axis=1)
+        entries = np.broadcast_to(mask[..., None], y_norm.shape) if mask.ndim == 2 else mask
+        first = entries.any(axis=-1).argmax(axis=1)
         rows = np.arange(n_trials)
         out = np.broadcast_to(y_norm[rows, first][:, None], y_norm.shape).copy()
         r = np.zeros((n_trials, self.config["units"]))
@@ -157,7 +180,7 @@ class ESN(Method):
             started = (t >= first)[:, None]
             r = np.where(started, self._step(r, u, input_scale), r)
             pred = np.clip(self._features(r) @ w_out.T, -clip, clip)
-            u = np.where(mask[:, t + 1, None], y_norm[:, t + 1], pred)
+            u = np.where(entries[:, t + 1], y_norm[:, t + 1], pred)
             out[:, t + 1] = np.where(started, u, out[:, t + 1])
         return out
 
@@ -217,9 +240,13 @@ class ESN(Method):
         saved = np.load(directory / "esn.npz")
         self.w_out, self.input_scale = saved["w_out"], float(saved["input_scale"])
 
+    def parameter_count(self) -> int | None:
+        # the ridge readout is what is learned (the reservoir is drawn from the seed)
+        return None if self.w_out is None else int(self.w_out.size)
+
     def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
         if self.w_out is None:
             raise RuntimeError("esn: call fit (or load) before reconstruct")
-        y_norm = np.nan_to_num(batch.y_norm)
-        states = self._closed_loop(batch.mask, y_norm, self.w_out, self.input_scale)
+        observed = batch.mask[:, :, None] & np.isfinite(batch.y_norm)
+        states = self._closed_loop(observed, np.nan_to_num(batch.y_norm), self.w_out, self.input_scale)
         return Reconstruction(states=batch.normalisation.denormalise_states(states))

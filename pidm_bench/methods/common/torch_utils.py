@@ -48,6 +48,8 @@ class TrainConfig:
     grad_clip: float = 1.0
     patience: int = 15
     max_seconds: float | None = None  # a wall-clock budget (the cpu profile's)
+    # called after every epoch with (epoch, validation loss); the tuner's raises to prune
+    monitor: Callable[[int, float], None] | None = None
 
 
 def optimiser_step(
@@ -72,7 +74,8 @@ def train(
 ) -> dict[str, Any]:
     """Minimise ``loss_fn`` over ``train_batches(epoch)``, select the epoch with the lowest
     mean validation loss, stop after ``patience`` epochs without improvement or when the
-    wall-clock budget is spent, and restore the best weights. Returns training facts."""
+    wall-clock budget is spent, and restore the best weights. Returns training facts.
+    ``config.monitor`` sees every epoch's validation loss; what it raises ends training."""
     optimiser = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(
         optimiser, T_max=max(1, config.epochs), eta_min=config.min_lr
@@ -94,6 +97,8 @@ def train(
         val_loss = sum(val) / max(1, len(val))
         history.append({"epoch": epoch, "train_loss": train_loss, "val_loss": val_loss})
         bar.set_postfix(loss=f"{train_loss:.4f}", val=f"{val_loss:.4f}")
+        if config.monitor is not None:
+            config.monitor(epoch, val_loss)
         if val_loss < best:
             best, since_best = val_loss, 0
             best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
@@ -124,3 +129,8 @@ def save_module(module: nn.Module, directory: Path, name: str = "model.pt") -> N
 def load_module(module: nn.Module, directory: Path, name: str = "model.pt") -> nn.Module:
     module.load_state_dict(torch.load(directory / name, map_location="cpu", weights_only=True))
     return module
+
+
+def count_parameters(module: nn.Module) -> int:
+    """The number of trainable numbers in ``module`` (its weights and biases)."""
+    return int(sum(p.numel() for p in module.parameters() if p.requires_grad))

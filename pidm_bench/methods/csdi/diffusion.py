@@ -1,6 +1,6 @@
 """CSDI's diffusion: the quadratic noise schedule, the "random" training masks, the
-noise-prediction loss on the target entries, ancestral sampling conditioned on the
-observations, and the overlapping windows a long sequence is imputed in.
+noise-prediction loss on the target entries, ancestral (or strided) sampling conditioned
+on the observations, and the overlapping windows a long sequence is imputed in.
 
 Names: ``beta_t`` the noise schedule, ``alpha_t = 1 - beta_t``, ``abar_t`` the cumulative
 product of the alphas, ``T`` the number of diffusion steps; tensors (B, K, L) are B
@@ -15,6 +15,7 @@ import numpy as np
 import torch
 
 from pidm_bench.methods.csdi.model import CSDINet
+from pidm_bench.methods.pidm_dp.diffusion import ddim_update, strided_steps
 
 
 class QuadSchedule:
@@ -82,16 +83,20 @@ def sample(
     cond_mask: torch.Tensor,
     draw_noise: Callable[[], torch.Tensor],
     chunk: int,
+    n_steps: int | None = None,
 ) -> torch.Tensor:
-    """Ancestral DDPM sampling from ``T-1`` down to 0 with the posterior variance, the
-    observations as conditioning at every step. ``draw_noise()`` returns the next Gaussian
-    draw for all B sequences (the caller owns the per-trial generators); the network is run
-    on ``chunk`` sequences at a time. Returns (B, K, L), the conditioned entries left as
-    sampled (the caller substitutes the observations)."""
+    """Reverse sampling from ``T-1`` down to the clean end, the observations as conditioning
+    at every step. ``n_steps`` None visits every step (the reference's ancestral sampler);
+    fewer visit that many evenly spaced steps with the DDIM-type update at eta = 1, the
+    ancestral step over each stride (the same sampler when ``n_steps`` = T). ``draw_noise()``
+    returns the next Gaussian draw for all B sequences (the caller owns the per-trial
+    generators); the network is run on ``chunk`` sequences at a time. Returns (B, K, L), the
+    conditioned entries left as sampled (the caller substitutes the observations)."""
     cond = cond_mask.to(cond_values.dtype)
     conds = [net.condition(cond_mask[i : i + chunk]) for i in range(0, len(cond_mask), chunk)]
+    times = strided_steps(schedule.steps, schedule.steps if n_steps is None else n_steps)
     x = draw_noise()
-    for t in range(schedule.steps - 1, -1, -1):
+    for t, s in zip(times, [*times[1:], -1], strict=True):
         inputs = torch.stack([cond * cond_values, (1.0 - cond) * x], dim=1)
         eps = torch.cat(
             [
@@ -99,11 +104,10 @@ def sample(
                 for i, c in zip(range(0, len(x), chunk), conds, strict=True)
             ]
         )
-        alpha, abar = schedule.alphas[t], schedule.alpha_bars[t]
-        x = (x - (1.0 - alpha) / (1.0 - abar).sqrt() * eps) / alpha.sqrt()
-        if t > 0:
-            sigma = ((1.0 - schedule.alpha_bars[t - 1]) / (1.0 - abar) * schedule.betas[t]).sqrt()
-            x = x + sigma * draw_noise()
+        abar_t = float(schedule.alpha_bars[t])
+        abar_s = 1.0 if s < 0 else float(schedule.alpha_bars[s])
+        x0_hat = (x - (1.0 - abar_t) ** 0.5 * eps) / abar_t**0.5
+        x = ddim_update(x, x0_hat, abar_t, abar_s, draw_noise() if s >= 0 else torch.zeros_like(x), 1.0)
     return x
 
 

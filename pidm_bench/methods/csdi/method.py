@@ -86,6 +86,7 @@ import numpy as np
 
 from pidm_bench.data.protocols import DEFAULT_PROTOCOL, get_protocol
 from pidm_bench.interface import Capabilities, Method, ObservationBatch, Reconstruction, TrainingData
+from pidm_bench.tuning.space import Choice, FloatRange, IntRange
 
 if TYPE_CHECKING:
     import torch
@@ -107,6 +108,32 @@ _REFERENCE = {
     "protocol_share": 0.0,
     "seed": 0,
     "chunk_tokens": 200_000,
+    "sample_steps": None,  # every one of the T steps, the reference's ancestral sampler
+}
+
+# What ``pidm-bench tune`` searches (docs/tuning.md): optimiser, budget, network size, window
+# and the sampler's cost (samples and strided steps, which the 2 s reconstruction cap binds).
+# Lorenz-96's 20 features make a pass about 7 times a 3-feature one (the feature attention
+# runs at every time position): there 300 CPU-s of training hold at most about 10 epochs of
+# the smallest network, and 2 CPU-s of sampling a few strided steps of one or two samples.
+SEARCH_SPACE: dict[str, Any] = {
+    "lr": FloatRange(2e-4, 5e-3, log=True),
+    "channels": Choice([16, 32, 64]),
+    "layers": IntRange(1, 4),
+    "heads": Choice([2, 4, 8]),
+    "epochs": IntRange(5, 40, step=5),
+    "batch_size": Choice([8, 16, 32]),
+    "window": Choice([50, 100, 200]),
+    "n_samples": IntRange(1, 9),
+    "sample_steps": Choice([5, 10, 25, 50]),
+    "per_system": {
+        "lorenz96": {
+            "channels": Choice([16, 32]),
+            "epochs": IntRange(2, 10, step=2),
+            "n_samples": IntRange(1, 3),
+            "sample_steps": Choice([5, 10]),
+        }
+    },
 }
 
 
@@ -114,9 +141,13 @@ class CSDI(Method):
     """CSDI imputation of the state channels; returns the samples and their median."""
 
     name = "csdi"
-    version = "3"
-    capabilities = Capabilities(probabilistic=True, needs_torch=True, trainable=True)
-    sampling_keys = frozenset({"n_samples", "stride"})
+    version = "4"
+    # partial observation: CSDI conditions on any set of observed entries
+    capabilities = Capabilities(
+        probabilistic=True, needs_torch=True, trainable=True, partial_observation=True
+    )
+    sampling_keys = frozenset({"n_samples", "stride", "sample_steps"})
+    search_space = SEARCH_SPACE
     profiles = {
         "smoke": {
             **_REFERENCE,
@@ -137,34 +168,36 @@ class CSDI(Method):
             "patience": 4,
             "max_seconds": 30.0,
         },
+        # the best in-cap trial of the Lorenz-63 study (docs/tuning.md; leaderboard/tuning/
+        # csdi-lorenz63.json: trial 9, validation score 6.76, 65 CPU-s of training, 0.64
+        # CPU-s per reconstruction), carried to the other systems
         "cpu": {
             **_REFERENCE,
             "dropout": 0.0,
+            "layers": 1,
             "channels": 32,
+            "heads": 4,
             "time_emb": 32,
-            "window": 100,
-            "stride": 100,
+            "lr": 3.29e-3,
+            "window": 50,
+            "stride": None,  # windows side by side: a stride of one window
             "n_train": 900,
             "n_val": 20,
             "windows_per_traj": 1,
             # every training mask in the benchmark's pattern: lower validation RMSE on four
             # systems, a tie on Hyper5D (module docstring)
             "protocol_share": 1.0,
-            # as many samples as keep a system's 60 test trials near 40 minutes of one core
-            # (about 4.2 s per sample and trial with 3 features, Hyper5D 7.2, Lorenz-96 27)
-            "n_samples": 9,
-            # an epoch budget (about 10 minutes of one CPU core), not a wall clock, so the
-            # cached network does not depend on the machine's load; an epoch costs about
-            # in proportion to the state dimension (the feature transformer's tokens)
-            "epochs": 40,
+            "n_samples": 2,
+            "sample_steps": 25,
+            # an epoch budget, not a wall clock, so the cached network does not depend on the
+            # machine's load
+            "epochs": 25,
+            "batch_size": 16,
             "patience": 40,
             "max_seconds": None,
-            # Lorenz-96's 20 features make each pass about 5x a 3-feature one: 8 epochs keep
-            # its training near the others'
-            "per_system": {
-                "hyper5d": {"epochs": 28, "n_samples": 5},
-                "lorenz96": {"epochs": 8, "n_samples": 2},
-            },
+            # an epoch and a sample cost about in proportion to the state dimension (the
+            # feature transformer's tokens): only these budget-bound knobs are adapted
+            "per_system": {"lorenz96": {"epochs": 15, "n_samples": 1, "sample_steps": 10}},
         },
         "paper": {
             **_REFERENCE,
@@ -270,6 +303,7 @@ class CSDI(Method):
             weight_decay=c["weight_decay"],
             patience=c["patience"],
             max_seconds=c["max_seconds"],
+            monitor=data.monitor,
         )
         return train(
             self.net, self._loss, train_batches, lambda: val, config, desc=f"csdi {self.system.name}"
@@ -296,7 +330,7 @@ class CSDI(Method):
         c = self.config
         b, k, length = cond_values.shape
         window = min(c["window"], length)
-        starts = window_starts(length, window, c["stride"])
+        starts = window_starts(length, window, c["stride"] or window)
         rows = torch.as_tensor(starts[:, None] + np.arange(window), device=self.device)
         n_seq = c["n_samples"] * len(starts)  # sequences per trial
 
@@ -318,18 +352,26 @@ class CSDI(Method):
                     [torch.randn((n_seq, k, window), generator=g, device=self.device) for g in g_gens]
                 )
 
-            out.append(sample(self.net, self.schedule, vals[sl], masks[sl], draw, chunk))
+            out.append(sample(self.net, self.schedule, vals[sl], masks[sl], draw, chunk, c["sample_steps"]))
         x = torch.cat(out).reshape(b, c["n_samples"], len(starts), k, window)
         owner, pos = window_owner(length, window, starts)
         stitched = x.permute(2, 4, 0, 1, 3)[torch.as_tensor(owner), torch.as_tensor(pos)]  # (L, B, S, K)
         return stitched.permute(1, 2, 3, 0)
+
+    def parameter_count(self) -> int:
+        from pidm_bench.methods.common.torch_utils import count_parameters
+
+        return count_parameters(self.net)
 
     def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
         import torch
 
         self.net.eval()
         cond_values = self._standardise(np.nan_to_num(batch.y_norm))
-        cond_mask = torch.as_tensor(batch.mask, device=self.device)[:, None, :].expand_as(cond_values)
+        # an entry conditions the imputation where its step is observed and its value finite
+        # (under partial observation only the observed channels are)
+        observed = batch.mask[:, :, None] & np.isfinite(batch.y_norm)
+        cond_mask = torch.as_tensor(observed.transpose(0, 2, 1).copy(), device=self.device)
         with torch.no_grad():
             x = self._impute(cond_values, cond_mask, batch.seeds)
         x = torch.where(cond_mask[:, None], cond_values[:, None], x)

@@ -37,6 +37,7 @@ import numpy as np
 
 from pidm_bench.interface import Capabilities, Method, ObservationBatch, Reconstruction, TrainingData
 from pidm_bench.methods.common.observations import observe_split
+from pidm_bench.tuning.space import Choice, FloatRange, IntRange
 
 if TYPE_CHECKING:
     import torch
@@ -44,13 +45,28 @@ if TYPE_CHECKING:
 _MODEL = {"hidden": 50, "p_hidden": 25, "prep_hidden": 25, "mixing": 1e-4, "obs_std": 0.05}
 _OPTIM = {"lr": 1e-3, "weight_decay": 5e-4, "grad_clip": 1.0, "seed": 0}
 
+# What ``pidm-bench tune`` searches (docs/tuning.md): optimiser, budget, hidden size and the
+# training window. The epoch range is sized to the 300 CPU-s cap: the reference-sized
+# network (hidden 50) trains about 25 epochs of batch 64 on windows of 200 steps in 300 s
+# on one core, Lorenz-96 about 15.
+SEARCH_SPACE: dict[str, Any] = {
+    "lr": FloatRange(3e-4, 1e-2, log=True),
+    "hidden": Choice([25, 50, 100, 200]),
+    "epochs": IntRange(5, 40, step=5),
+    "batch_size": Choice([32, 64, 128]),
+    "window": Choice([100, 200, 400]),
+    "per_system": {"lorenz96": {"epochs": IntRange(4, 20, step=2)}},
+}
+
 
 class GRUODE(Method):
     """GRU-ODE-Bayes forward filter; the reconstruction is its mean at every step."""
 
     name = "gru-ode"
-    version = "2"
-    capabilities = Capabilities(needs_torch=True, trainable=True)
+    version = "3"
+    # partial observation: the jump prepares each observed feature, the others are zeroed
+    capabilities = Capabilities(needs_torch=True, trainable=True, partial_observation=True)
+    search_space = SEARCH_SPACE
     profiles = {
         "smoke": {
             **_MODEL,
@@ -66,16 +82,23 @@ class GRUODE(Method):
             "patience": 3,
             "max_seconds": 30.0,
         },
+        # the best in-cap trial of the Lorenz-63 study (docs/tuning.md; leaderboard/tuning/
+        # gru-ode-lorenz63.json: trial 14, validation score 3.94, 245 CPU-s of training)
         "cpu": {
             **_MODEL,
             **_OPTIM,
+            "hidden": 100,
+            "lr": 5.91e-3,
             "n_train": 900,
             "n_val": 20,
-            "window": 200,
-            "batch_size": 64,
-            "epochs": 40,  # about 5 minutes of 2 CPU cores; epochs, not a wall clock (cache)
+            "window": 100,
+            "batch_size": 32,
+            "epochs": 35,  # epochs, not a wall clock, fix the cached network
             "patience": 8,
             "max_seconds": None,
+            # Lorenz-96's 20 inputs make an epoch about 3.5 times a Lorenz-63 one: only the
+            # budget-bound epochs are adapted to the 300 CPU-s cap (docs/tuning.md)
+            "per_system": {"lorenz96": {"epochs": 18}},
         },
         "paper": {
             **_MODEL,
@@ -114,7 +137,9 @@ class GRUODE(Method):
         import torch
 
         y = torch.as_tensor(np.nan_to_num(y_norm), dtype=torch.float32, device=self.device)
-        return y, torch.as_tensor(mask, device=self.device)
+        # per entry: a step's channels that a partial protocol leaves out are NaN
+        observed = mask[:, :, None] & np.isfinite(y_norm)
+        return y, torch.as_tensor(observed, device=self.device)
 
     def fit(self, data: TrainingData) -> dict[str, Any]:
         from pidm_bench.methods.common.torch_utils import TrainConfig, train
@@ -147,6 +172,7 @@ class GRUODE(Method):
             grad_clip=c["grad_clip"],
             patience=c["patience"],
             max_seconds=c["max_seconds"],
+            monitor=data.monitor,
         )
         return train(
             self.model,
@@ -166,6 +192,11 @@ class GRUODE(Method):
         from pidm_bench.methods.common.torch_utils import load_module
 
         load_module(self.model, directory)
+
+    def parameter_count(self) -> int:
+        from pidm_bench.methods.common.torch_utils import count_parameters
+
+        return count_parameters(self.model)
 
     def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
         import torch

@@ -41,34 +41,35 @@ class GRUODEBayes(nn.Module):
     def _jump(
         self, h: torch.Tensor, x: torch.Tensor, mean: torch.Tensor, logvar: torch.Tensor, m: torch.Tensor
     ) -> torch.Tensor:
+        """The Bayesian jump at observed entries ``m`` (B, D): the per-feature preparation of
+        the unobserved features is zeroed, as in GRU-ODE-Bayes."""
         error = (x - mean) * torch.exp(-0.5 * logvar)
         stacked = torch.stack([x, mean, logvar, error], dim=-1)  # (B, D, 4)
         prep = torch.relu(torch.einsum("bdk,dkp->bdp", stacked, self.prep_w) + self.prep_b)
-        prep = prep * m[:, None, None]
+        prep = prep * m[:, :, None]
         return self.jump_cell(prep.flatten(1), h)
 
     def forward(self, y: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Filter the observations ``y`` (B, L, D, zero where unobserved) with ``mask``
-        (B, L) bool. Returns the post-jump readout means (B, L, D) and the loss per observed
-        entry (NLL before the jumps + mixing * KL after them)."""
+        """Filter the observations ``y`` (B, L, D, zero where unobserved) with ``mask``: (B, L)
+        bool for whole observed steps, or (B, L, D) for observed entries (partial
+        observation). Returns the post-jump readout means (B, L, D) and the loss per
+        observed entry (NLL before the jumps + mixing * KL after them)."""
         n_trials, n_steps, _ = y.shape
         h = self.h0.expand(n_trials, -1)
-        m_float = mask.to(y.dtype)
+        entries = (mask[..., None].expand_as(y) if mask.dim() == 2 else mask).to(y.dtype)
+        steps = entries.amax(dim=-1) > 0
         nll, kl, means = y.new_zeros(()), y.new_zeros(()), []
         for t in range(n_steps):
             mean, logvar = self.readout(h).chunk(2, dim=-1)
-            if bool(mask[:, t].any()):
-                m, x = m_float[:, t], y[:, t]
-                nll = (
-                    nll
-                    + (0.5 * ((x - mean) ** 2 * torch.exp(-logvar) + logvar + _LOG_2PI) * m[:, None]).sum()
-                )
-                h = torch.where(mask[:, t, None], self._jump(h, x, mean, logvar, m), h)
+            if bool(steps[:, t].any()):
+                m, x = entries[:, t], y[:, t]
+                nll = nll + (0.5 * ((x - mean) ** 2 * torch.exp(-logvar) + logvar + _LOG_2PI) * m).sum()
+                h = torch.where(steps[:, t, None], self._jump(h, x, mean, logvar, m), h)
                 mean, logvar = self.readout(h).chunk(2, dim=-1)
-                kl = kl + (_gaussian_kl(mean, logvar, x, self.obs_std) * m[:, None]).sum()
+                kl = kl + (_gaussian_kl(mean, logvar, x, self.obs_std) * m).sum()
             means.append(mean)
             h = h + self.dt * self._dh(h)
-        n_obs = m_float.sum().clamp_min(1.0) * self.dim
+        n_obs = entries.sum().clamp_min(1.0)
         return torch.stack(means, dim=1), (nll + self.mixing * kl) / n_obs
 
 

@@ -25,7 +25,8 @@ key                    paper text (default)                  paper code
 =====================  ====================================  ==================================
 ``guidance_point``     'current': grad w.r.t. x_t of the     'next': x0-hat re-predicted from
                        current step's x0-hat                 x_{t-1} with the previous t
-``phy_cutoff``         1e4: zero gradient if L_phy > 1e4     None: no such rule
+``phy_cutoff``         1e4: zero gradient if the physics     None: no such rule
+                       MSE > 1e4 (L_phy > log(1 + 1e4))
 ``ddpm_step``          'text': mean from eps, var beta_t     'code': posterior mean from the
                                                              clamped x0-hat, posterior var
 ``data_reduction``     'time': 1/|O| sum_k ||x_k - y_k||^2   'entry': mean over observed entries
@@ -41,6 +42,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from pidm_bench.systems import System
+from pidm_bench.tuning.space import Choice, FloatRange, IntRange
 
 
 @dataclass(frozen=True)
@@ -51,7 +53,8 @@ class SamplerSettings:
     with ``eta``); ``guided`` False gives the unguided DDPM prior; ``lambda_base`` the
     physics weight; ``g_thresh`` the per-step clip; ``scale`` multiplies the clipped
     gradient (None: T / number of steps, so a strided sampler moves as far in total as
-    the full one); ``phy_cutoff`` zeroes the gradient where L_phy exceeds it (None: off);
+    the full one); ``phy_cutoff`` zeroes the gradient where the physics MSE (the residual inside L_phy's
+    log1p; L_phy itself never reaches 1e4) exceeds it (None: off);
     ``requires_physics`` skips all guidance where lambda(t) = 0 (Algorithm 1 line 8,
     which switches the data term off with the physics); ``through_network`` False treats
     eps as a constant in the gradient (cheaper, d x0-hat / d x_t = 1 / sqrt(abar_t)).
@@ -141,29 +144,29 @@ _PAPER: dict[str, Any] = {
     "progress": True,
 }
 
-# The leaderboard profile: sized for 2 CPU cores (docs/pidm_dp_tuning.md says how it was tuned).
+# The leaderboard profile: the best in-cap trial of the Lorenz-63 study (docs/tuning.md,
+# leaderboard/tuning/pidm-dp-lorenz63.json: trial 8, validation score 4.41, 267 CPU-s of
+# training, 0.99 CPU-s per reconstruction on one core), carried to the other systems.
 _CPU: dict[str, Any] = {
     **_PAPER,
     "widths": [16, 32, 64],
     "time_dim": 64,
     "n_val": 50,
-    # 70 epochs of the paper's 900 trajectories: 4.9-5.3 minutes with 2 threads
-    # (benchmarks/bench_pidm_dp.py); a wider network in the same time learnt no better.
-    "epochs": 70,
-    # batches of 16: twice the optimiser steps of the paper's 32 in about the same time;
-    # validation RMSE 4.37 -> 3.99 (Lorenz-63), 0.54 -> 0.49 (Rossler), 0.191 -> 0.171 (RF)
+    # epochs, not a wall clock, fix the cached network (the cache key is the configuration)
+    "epochs": 30,
     "batch_size": 16,
-    "lr": 2e-3,
-    "max_train_seconds": None,  # epochs, not a wall clock, fix the cached network (see tuning doc)
+    "lr": 8.07e-3,
+    "max_train_seconds": None,
     "sampler": "strided",
-    "steps": 200,
+    "steps": 125,
     "eta": 1.0,
     # The output 1x1 convolution maps widths[0] features to the channels at every time
     # index, so widths[0] below the channel count caps the rank of eps_theta: Lorenz-96's
     # 21 channels through 16 features left a validation eps-MSE of 0.41 (0.03-0.06 for the
     # other systems) and samples no better than noise. 24 is the smallest multiple of the
-    # 8 GroupNorm groups above 21; the wider network costs 1.7x per step, hence fewer epochs.
-    "per_system": {"lorenz96": {"widths": [24, 48, 96], "epochs": 45}},
+    # 8 GroupNorm groups above 21. Only the budget-bound knobs are adapted to its cost
+    # (docs/tuning.md): the epochs and steps that keep it within the caps.
+    "per_system": {"lorenz96": {"widths": [24, 48, 96], "epochs": 15, "steps": 75}},
 }
 
 _SMOKE: dict[str, Any] = {
@@ -181,6 +184,28 @@ _SMOKE: dict[str, Any] = {
 }
 
 PROFILES: dict[str, dict[str, Any]] = {"smoke": _SMOKE, "cpu": _CPU, "paper": _PAPER}
+
+# What ``pidm-bench tune`` searches (docs/tuning.md): the optimiser and budget, the network's
+# widths and the sampler's steps. lambda_base, w_data, g_thresh and the rest of the guidance
+# define the paper's method and stay as the paper fixes them. The epoch and step ranges are
+# sized to the caps (300 CPU-s of training, 2 CPU-s per reconstruction on one core): the
+# 16/32/64 network trains about 25 epochs of batch 16 in 300 s and samples about 200 steps
+# in 2 s; Lorenz-96's wider network costs about 1.7 times as much per epoch and step.
+SEARCH_SPACE: dict[str, Any] = {
+    "lr": FloatRange(3e-4, 1e-2, log=True),
+    "widths": Choice([[16, 32, 64], [24, 48, 96], [32, 64, 128]]),
+    "epochs": IntRange(5, 30, step=5),
+    "batch_size": Choice([8, 16, 32]),
+    "steps": IntRange(50, 200, step=25),
+    "per_system": {
+        # the first width must cover Lorenz-96's 21 channels (see the cpu profile)
+        "lorenz96": {
+            "widths": Choice([[24, 48, 96], [32, 64, 128]]),
+            "epochs": IntRange(4, 20, step=2),
+            "steps": IntRange(25, 125, step=25),
+        }
+    },
+}
 
 
 def sampler_settings(config: dict[str, Any], system: System, guided: bool = True) -> SamplerSettings:

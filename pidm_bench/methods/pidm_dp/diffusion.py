@@ -93,6 +93,16 @@ def strided_step(
     ``eta`` = 0 is deterministic DDIM, 1 is the ancestral DDPM posterior over the stride.
     """
     abar_t, abar_s = schedule.coefficient("abar", t), schedule.coefficient("abar", s)
+    return ddim_update(x_t, x0_hat, abar_t, abar_s, noise, eta)
+
+
+def ddim_update(
+    x_t: torch.Tensor, x0_hat: torch.Tensor, abar_t: float, abar_s: float, noise: torch.Tensor, eta: float
+) -> torch.Tensor:
+    """The DDIM-type update (Song et al. 2021) from a step with cumulative alpha ``abar_t`` to
+    one with ``abar_s`` through ``x0_hat``, for any schedule (CSDI's strided sampler uses it
+    too). eps is re-derived from ``x0_hat``; ``eta`` = 1 over consecutive steps is the
+    ancestral DDPM step, and ``abar_s`` = 1 (the clean end) returns ``x0_hat``."""
     eps = (x_t - abar_t**0.5 * x0_hat) / (1.0 - abar_t) ** 0.5
     sigma = eta * ((1.0 - abar_s) / (1.0 - abar_t) * (1.0 - abar_t / abar_s)) ** 0.5
     direction = max(1.0 - abar_s - sigma**2, 0.0) ** 0.5

@@ -55,7 +55,9 @@ class GuidanceLoss:
     """The observations of a batch and the weights of eq. total_loss.
 
     ``y`` (B, D_s, L) normalised observations with zeros where unobserved, ``mask``
-    (B, 1, L) 1.0 at observed indices; ``w_data`` (paper 150), ``reduction`` of the data term.
+    (B, D_s, L) 1.0 at every observed entry (all channels of an observed step, or only the
+    observed channels under partial observation); ``w_data`` (paper 150), ``reduction`` of
+    the data term.
     """
 
     system: System
@@ -79,19 +81,25 @@ class GuidanceLoss:
         dtype: torch.dtype = torch.float32,
         device: str = "cpu",
     ) -> GuidanceLoss:
-        """From a batch's ``y_norm`` (B, L, D_s, NaN where unobserved) and ``mask`` (B, L)."""
+        """From a batch's ``y_norm`` (B, L, D_s, NaN where unobserved) and ``mask`` (B, L):
+        an entry is observed where its step is and its value is finite (a channel a partial
+        protocol leaves out is NaN)."""
         if reduction not in ("time", "entry"):
             raise ValueError(f"data reduction must be 'time' or 'entry', not {reduction!r}")
         y = torch.as_tensor(np.nan_to_num(y_norm, nan=0.0), dtype=dtype, device=device).transpose(1, 2)
-        m = torch.as_tensor(mask, dtype=dtype, device=device)[:, None, :]
+        observed = np.asarray(mask, dtype=bool)[:, :, None] & np.isfinite(y_norm)
+        m = torch.as_tensor(observed, dtype=dtype, device=device).transpose(1, 2)
         return cls(system, normalisation, dt, y, m, w_data, reduction)
 
     def data(self, x0_hat: torch.Tensor) -> torch.Tensor:
-        """L_data per trial (B,) of the state channels of ``x0_hat``."""
+        """L_data per trial (B,) of the state channels of ``x0_hat``: the squared misfit over
+        the observed entries, divided by the number of observed steps (``time``) or entries
+        (``entry``); on full observation an observed step has all D_s entries, as in the paper."""
         d = self.y.shape[1]
         sq = ((x0_hat[:, :d] - self.y) ** 2 * self.mask).sum(dim=(1, 2))
-        n_obs = self.mask.sum(dim=(1, 2)).clamp(min=1.0)
-        return sq / n_obs if self.reduction == "time" else sq / (n_obs * d)
+        if self.reduction == "time":
+            return sq / (self.mask.amax(dim=1).sum(dim=1)).clamp(min=1.0)
+        return sq / self.mask.sum(dim=(1, 2)).clamp(min=1.0)
 
     def physics(self, x0_hat: torch.Tensor) -> torch.Tensor:
         """L_phy = log(1 + MSE) per trial (B,)."""

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from pidm_bench.interface import Capabilities, Method, ObservationBatch, Reconstruction, TrainingData
-from pidm_bench.methods.pidm_dp.config import PROFILES, TRAINING_KEYS, sampler_settings
+from pidm_bench.methods.pidm_dp.config import PROFILES, SEARCH_SPACE, TRAINING_KEYS, sampler_settings
 
 if TYPE_CHECKING:
     from pidm_bench.methods.pidm_dp.sampler import LossHook
@@ -44,11 +44,16 @@ class PIDMDP(Method):
     """PIDM-DP: guided reverse diffusion over the joint state + parameter tensor."""
 
     name = "pidm-dp"
-    version = "1"
-    capabilities = Capabilities(estimates_parameters=True, needs_torch=True, trainable=True)
+    version = "2"
+    # partial observation: the data term covers the observed entries only, the physics term
+    # (and the prior) carry the others
+    capabilities = Capabilities(
+        estimates_parameters=True, needs_torch=True, trainable=True, partial_observation=True
+    )
     guided: ClassVar[bool] = True
     variant: ClassVar[dict[str, Any]] = {}
     profiles: ClassVar[dict[str, dict[str, Any]]] = copy.deepcopy(PROFILES)
+    search_space: ClassVar[dict[str, Any]] = SEARCH_SPACE
 
     def __init__(self, system, config=None, device: str = "cpu") -> None:
         from pidm_bench.methods.pidm_dp.diffusion import Schedule
@@ -93,6 +98,7 @@ class PIDMDP(Method):
             grad_clip=float(c["grad_clip"]),
             patience=int(c["patience"]),
             max_seconds=c["max_train_seconds"],
+            monitor=data.monitor,
         )
         facts = fit_network(
             self.model,
@@ -117,6 +123,11 @@ class PIDMDP(Method):
         from pidm_bench.methods.common.torch_utils import load_module
 
         load_module(self.model, directory).to(self.device)
+
+    def parameter_count(self) -> int:
+        from pidm_bench.methods.common.torch_utils import count_parameters
+
+        return count_parameters(self.model)
 
     def reconstruct(self, batch: ObservationBatch, hook: LossHook | None = None) -> Reconstruction:
         """Sample one reconstruction per trial; ``hook`` rewrites the per-trial guidance
@@ -170,6 +181,7 @@ class PureAI(PIDMDP):
 
     name = "pure-ai"
     variant = {"lambda_base": 0.0}
+    search_space = {}  # pidm-dp's network and profile: its study decides for both
 
 
 class DDPMPrior(PIDMDP):
@@ -177,3 +189,4 @@ class DDPMPrior(PIDMDP):
 
     name = "ddpm-prior"
     guided = False
+    search_space = {}  # pidm-dp's network and profile: its study decides for both

@@ -10,6 +10,14 @@ switch (``point``):
 * ``"next"`` (the paper's code): x0-hat re-predicted from the new x_{t-1} with the
   previous step's t (the code's off-by-one), and the gradient with respect to x_{t-1}.
 
+The sign: the step descends the guidance loss, x <- x_next - scale * clip(grad L_total).
+Read literally the paper has it the other way: eq. safe_grad already carries a minus sign
+(g_safe = -g / |g| min(|g|, g_thresh)) and Algorithm 1 then subtracts g_safe, which would
+climb the loss; its code subtracts the clipped gradient itself, the descent we implement.
+The variable: the text's eq. total_loss differentiates with respect to x_t (``"current"``,
+the default), Algorithm 1 writes grad_{x_{t-1}} and the code takes it at x_{t-1} with the
+previous t (``"next"``).
+
 Non-finite losses or gradients skip the guidance of that trial for that step; any
 exception in the guidance falls back to the plain step for the whole batch (paper
 section 4.6). Both are counted per trial, and ``guidance_last_skip_t`` keeps the least
@@ -20,6 +28,7 @@ large t are the noisy early steps, where x0-hat is far off the attractor. ``hook
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -95,8 +104,10 @@ class GuidedSampler:
                 total = hook(step, total)
             (g,) = torch.autograd.grad(total.sum(), x_in)
         finite = torch.isfinite(total) & torch.isfinite(g.flatten(1)).all(dim=1)
+        # L_phy is log(1 + MSE), which float32 keeps below 89, so the paper's "L_phy > 1e4"
+        # could never fire as written: the cutoff is applied to the MSE it is meant for
         cut = (
-            finite & (l_phy > self.s.phy_cutoff)
+            finite & (l_phy > math.log1p(self.s.phy_cutoff))
             if self.s.phy_cutoff is not None
             else torch.zeros_like(finite)
         )

@@ -1,8 +1,7 @@
-"""What tuning on validation shares (``benchmarks/tune_on_validation.py``,
-``benchmarks/guidance_skips.py``, ``benchmarks/error_by_gap.py``): a method at the
-``cpu`` profile with overrides, fitted or restored from the model cache under the key an
-official run uses, and the validation trajectories its early stopping did not see. Never
-the frozen test files."""
+"""Scoring on validation only, shared by the tuner and the benchmarks/ scripts: a method at
+the ``cpu`` profile with overrides, fitted or restored from the model cache under the key
+an official run uses, the validation trajectories its early stopping did not see, and the
+per-trial RMSE. Never the frozen test files."""
 
 from __future__ import annotations
 
@@ -38,3 +37,10 @@ def held_out_trials(config: dict[str, Any], trials: int) -> list[int]:
 def rmse_per_trial(states: np.ndarray, truth: np.ndarray) -> np.ndarray:
     """RMSE (paper eq. rmse) of each trial's reconstruction (B, L, D) against the truth."""
     return np.array([metrics.rmse(x, x_true) for x, x_true in zip(states, truth, strict=True)])
+
+
+def validation_score(rmse: np.ndarray) -> float:
+    """The tuner's objective: the mean over trials of the RMSE under the paper's scoring rule
+    (non-finite -> 999, clipped), so one diverged trial ranks a configuration last without
+    making the score NaN."""
+    return float(np.mean([metrics.paper_score(float(r)) for r in rmse]))

@@ -1,0 +1,44 @@
+"""``pidm-bench tune --method M --system S --trials K``: one tuning study on validation
+(``pidm_bench.tuning.study``), written to ``<out>/<method>-<system>.json``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from pidm_bench.interface import PROFILES
+
+DEFAULT_OUT = Path("leaderboard") / "tuning"
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"takes a positive whole number, got {text}")
+    return value
+
+
+def add_tune_parser(subparsers: Any) -> None:
+    """Register ``tune`` on the CLI's subparsers."""
+    p = subparsers.add_parser(
+        "tune",
+        help="tune a method's cpu profile on validation (optuna TPE, CPU-time caps per trial)",
+    )
+    p.add_argument("--method", required=True, help="pidm-dp, csdi, gru-ode or esn")
+    p.add_argument("--system", required=True, help="one system, e.g. lorenz63")
+    p.add_argument("--trials", type=_positive_int, default=16, help="trials of the study (default 16)")
+    p.add_argument("--out", default=str(DEFAULT_OUT), help=f"the study file's folder (default {DEFAULT_OUT})")
+    p.add_argument("--profile", default="cpu", choices=PROFILES, help="the profile the trials override")
+    p.add_argument("--seed", type=int, default=0, help="the TPE sampler's seed (default 0)")
+    p.set_defaults(func=cmd_tune)
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    """Run the study, write its JSON, print the best in-cap configuration; 1 if none was."""
+    from pidm_bench.tuning.study import run_study, summary_line
+
+    result = run_study(args.method, args.system, args.trials, Path(args.out), args.profile, args.seed)
+    print(summary_line(result))
+    print(f"study written to {result['path']}")
+    return 0 if result["best"] is not None else 1
