@@ -156,7 +156,8 @@ def test_guidance_gradient_is_finite_and_clipped_per_trial(observed):
 
 def test_guidance_lowers_the_data_misfit_against_the_prior(trained, observed):
     batch, truth = observed
-    guided = _variant(PIDMDP, trained).reconstruct(batch)
+    # without the 1e4 rule: the smoke network's early x0-hat breaks it at every step
+    guided = _variant(PIDMDP, trained, phy_cutoff=None).reconstruct(batch)
     prior = _variant(DDPMPrior, trained).reconstruct(batch)
     misfit = [np.mean([d["data_rmse_norm"] for d in r.diagnostics]) for r in (guided, prior)]
     assert misfit[0] < 0.8 * misfit[1]

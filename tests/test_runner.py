@@ -217,7 +217,8 @@ def test_a_whole_number_override_of_a_float_setting_names_the_profiles_configura
 
     system = get_system("rossler")
     profile = CSDI.default_config("cpu", system)
-    same = CSDI.configure("cpu", system, parse_overrides(["dropout=0", "epochs=40"]))
+    epochs = profile["epochs"]
+    same = CSDI.configure("cpu", system, parse_overrides(["dropout=0", f"epochs={epochs}"]))
     assert isinstance(same["dropout"], float)
     assert config_hash(same) == config_hash(profile)
     assert config_hash(CSDI.configure("cpu", system, parse_overrides(["dropout=1"]))) != config_hash(profile)
@@ -246,3 +247,18 @@ def test_a_tree_is_dirty_for_its_code_but_not_for_the_official_records_it_append
     assert len(clean) == 40 and not clean.endswith("-dirty")
     (tmp_path / "code.py").write_text("x = 2\n")
     assert git_commit.__wrapped__(tmp_path) == clean + "-dirty"
+
+
+def test_a_plugins_new_release_or_class_version_reruns_its_trials_and_nothing_else_does():
+    from dataclasses import replace
+
+    from pidm_bench.isolation.session import MethodDescription
+    from pidm_bench.runner import config_identity
+
+    released = MethodDescription(
+        "m", "pkg:M", "1", {}, {"epochs": 3}, ["cpu"], "pidm-bench-example-plugin", "0.1.0"
+    )
+    same = replace(released, capabilities={"trainable": True}, profiles=["cpu", "smoke"])
+    assert config_identity(same) == config_identity(released)
+    for changed in ({"package_version": "0.2.0"}, {"version": "2"}, {"config": {"epochs": 4}}):
+        assert config_identity(replace(released, **changed)) != config_identity(released), changed
