@@ -12,8 +12,12 @@ methods=("$@")
 [ ${#methods[@]} -gt 0 ] || methods=(linear-interp cubic-spline enkf enkf-aug enks enks-aug esn gru-ode csdi pidm-dp pure-ai ddpm-prior)
 
 # CPU seconds (user + system) of every child process that has finished so far: bash's
-# `times` prints them on its second line as "XmY.YYYs XmY.YYYs".
-child_cpu() { times | tail -n 1 | awk '{ split($1, u, /[ms]/); split($2, s, /[ms]/); print 60 * u[1] + u[2] + 60 * s[1] + s[2] }'; }
+# `times` prints them on its second line as "XmY.YYYs XmY.YYYs". It must run in this shell
+# (in a $(...) subshell it would report the subshell's own children: none), so it writes a
+# file that child_cpu reads.
+times_file=$(mktemp)
+trap 'rm -f "$times_file"' EXIT
+child_cpu() { tail -n 1 "$times_file" | awk '{ split($1, u, /[ms]/); split($2, s, /[ms]/); print 60 * u[1] + u[2] + 60 * s[1] + s[2] }'; }
 now() { date +%s.%N; }
 
 start=$(now)
@@ -22,9 +26,9 @@ failed=()
 step() {  # step LABEL COMMAND...: run it, time it, remember a failure and go on
   local label=$1; shift
   local t0 c0 t1 c1
-  t0=$(now); c0=$(child_cpu)
+  times > "$times_file"; t0=$(now); c0=$(child_cpu)
   "$@" || failed+=("$label")
-  t1=$(now); c1=$(child_cpu)
+  times > "$times_file"; t1=$(now); c1=$(child_cpu)
   rows+=("$(awk -v l="$label" -v w0="$t0" -v w1="$t1" -v c0="$c0" -v c1="$c1" \
     'BEGIN { printf "| %-13s | %10.1f | %14.1f |", l, (w1 - w0) / 60, (c1 - c0) / 60 }')")
 }
@@ -44,6 +48,7 @@ echo
 echo "| step          | wall (min) | CPU (core-min) |"
 echo "|---------------|-----------:|---------------:|"
 printf '%s\n' "${rows[@]}"
+times > "$times_file"
 awk -v w0="$start" -v w1="$(now)" -v c="$(child_cpu)" -v n="$(nproc)" \
   'BEGIN { printf "total: %.1f min wall on %d cores, %.1f core-min of CPU\n", (w1 - w0) / 60, n, c / 60 }'
 if [ ${#failed[@]} -gt 0 ]; then
