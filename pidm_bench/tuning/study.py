@@ -35,7 +35,12 @@ from pidm_bench.registry import get_method
 from pidm_bench.systems import System, get_system
 from pidm_bench.tuning.budget import FIT_CAP_CPU_S, RECONSTRUCT_CAP_CPU_S, EpochMonitor, OverCap, cpu_limit
 from pidm_bench.tuning.space import Spec, describe, space_for, suggest
-from pidm_bench.tuning.validation import held_out_trials, rmse_per_trial, validation_score
+from pidm_bench.tuning.validation import (
+    held_out_trials,
+    quiet_configuration,
+    rmse_per_trial,
+    validation_score,
+)
 
 STARTUP_TRIALS = 6  # random trials before TPE models the results (of 16)
 PRUNER_STARTUP_TRIALS = 4  # trials that finish before any is pruned
@@ -99,10 +104,7 @@ class Study:
         self.records: list[TrialRecord] = []
 
     def configuration(self, overrides: dict[str, Any]) -> dict[str, Any]:
-        config = self.cls.configure(self.profile, self.system, overrides)
-        if "progress" in config:
-            config["progress"] = False
-        return config
+        return quiet_configuration(self.cls, self.profile, self.system, overrides)
 
     def reconstruct(self, method: Method, held_out: list[int]) -> tuple[Any, float]:
         """States of the validation trials ``held_out`` and their CPU seconds per trajectory,

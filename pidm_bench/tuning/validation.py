@@ -16,14 +16,22 @@ from pidm_bench.registry import get_method
 from pidm_bench.systems import System
 
 
+def quiet_configuration(
+    cls: type[Method], profile: str, system: System, overrides: dict[str, Any]
+) -> dict[str, Any]:
+    """``cls.configure(profile, system, overrides)`` with progress bars off where the method
+    has the key (a key only some methods have: it is part of their fit identities)."""
+    config = cls.configure(profile, system, overrides)
+    if "progress" in config:
+        config["progress"] = False
+    return config
+
+
 def fitted_cpu_method(name: str, system: System, overrides: dict[str, Any]) -> tuple[Method, dict[str, Any]]:
     """The method ``name`` at the ``cpu`` profile with ``overrides``, fitted (or loaded), and
     its fit record. Progress bars are off where the method has the key."""
     cls = get_method(name)
-    config = cls.configure("cpu", system, overrides)
-    if "progress" in config:  # a key only where the method has one: it is part of some fit identities
-        config["progress"] = False
-    method = cls(system, config)
+    method = cls(system, quiet_configuration(cls, "cpu", system, overrides))
     return method, fit_or_load(method, system.name, progress=False)
 
 
