@@ -1,15 +1,20 @@
 #!/usr/bin/env bash
 # The official leaderboard run: every built-in method at the cpu profile on all 10
-# conditions (N = 30), sandboxed, with the reconstructions saved; the lambda ablation
-# (N = 5 ID); the dynamics cards; then the leaderboard, the paper's tables and the
-# reproduction report, refusing records made from an uncommitted tree. Finished trials are
-# skipped, so this resumes where it stopped. It prints its wall time and, per method, the
-# wall time and the CPU time of its processes (core-minutes).
+# conditions (N = 30), sandboxed, with the reconstructions saved and every model trained
+# anew (--retrain: the fits are part of the cost, and the shipped checkpoints are checked
+# against what this commit trains); the lambda ablation (N = 5 ID, on the networks just
+# trained); the dynamics cards; then the leaderboard, the paper's tables and the
+# reproduction report, refusing records made from an uncommitted tree. The methods run as
+# one pool of (method, system) tasks on 2 workers, the expensive ones first, so no core
+# idles while any method has a system left (pidm-dp before pure-ai and ddpm-prior, which
+# load the network it trains). Finished trials are skipped, so this resumes where it
+# stopped (a resumed run trains the models of its unfinished conditions again). It prints
+# its wall time, each step's wall and CPU time (core-minutes), and the cost table.
 # Usage: bash leaderboard/reproduce.sh [METHOD ...]   (default: all built-ins)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 methods=("$@")
-[ ${#methods[@]} -gt 0 ] || methods=(linear-interp cubic-spline enkf enkf-aug enks enks-aug esn gru-ode csdi pidm-dp pure-ai ddpm-prior)
+[ ${#methods[@]} -gt 0 ] || methods=(pidm-dp gru-ode esn csdi pure-ai ddpm-prior enks-aug enks enkf-aug enkf cubic-spline linear-interp)
 
 # CPU seconds (user + system) of every child process that has finished so far: bash's
 # `times` prints them on its second line as "XmY.YYYs XmY.YYYs". It must run in this shell
@@ -33,13 +38,11 @@ step() {  # step LABEL COMMAND...: run it, time it, remember a failure and go on
     'BEGIN { printf "| %-13s | %10.1f | %14.1f |", l, (w1 - w0) / 60, (c1 - c0) / 60 }')")
 }
 
-for m in "${methods[@]}"; do
-  step "$m" pidm-bench run --method "$m" --system all --split all --trials 30 --profile cpu \
-    --results leaderboard/results --sandbox --save-reconstructions --workers 2 --quiet
-done
+step methods pidm-bench run --method "$(IFS=,; echo "${methods[*]}")" --system all --split all --trials 30 \
+  --profile cpu --results leaderboard/results --sandbox --save-reconstructions --workers 2 --quiet --retrain
 step ablation pidm-bench ablation --method pidm-dp --lambdas 0,0.5,1,2,5 --system all --split id --trials 5 \
   --profile cpu --results leaderboard/results --out leaderboard --sandbox --workers 2 --quiet
-step dynamics pidm-bench dynamics --out leaderboard
+step dynamics pidm-bench dynamics --out leaderboard --workers 2
 step render bash -c 'pidm-bench leaderboard --results leaderboard/results --out leaderboard --reference pidm-dp --require-clean \
   && pidm-bench tables --results leaderboard/results --out leaderboard --require-clean \
   && pidm-bench compare-paper --results leaderboard/results --out leaderboard --require-clean'
@@ -48,6 +51,8 @@ echo
 echo "| step          | wall (min) | CPU (core-min) |"
 echo "|---------------|-----------:|---------------:|"
 printf '%s\n' "${rows[@]}"
+echo
+sed -n '/^| method/,/^$/p' leaderboard/leaderboard_cost.md
 times > "$times_file"
 awk -v w0="$start" -v w1="$(now)" -v c="$(child_cpu)" -v n="$(nproc)" \
   'BEGIN { printf "total: %.1f min wall on %d cores, %.1f core-min of CPU\n", (w1 - w0) / 60, n, c / 60 }'

@@ -5,6 +5,7 @@ The command line is built on it (``pidm-bench run`` is ``evaluate`` plus a print
 
     frame = pidm_bench.evaluate("enkf", systems=["lorenz63"], splits=["id"], trials=5)
     frame = pidm_bench.evaluate(MyMethod, profile="smoke")  # a Method subclass or instance
+    frame = pidm_bench.evaluate(["esn", "gru-ode"], workers=2)  # one pool for both
 
 ``method`` is a registered name, a ``Method`` subclass, or an instance (its class, with its
 configuration applied to every system). A class that can be imported by name runs in a
@@ -31,7 +32,7 @@ from pidm_bench.data.splits import TEST_SPLITS
 from pidm_bench.errors import BenchError, UnknownNameError
 from pidm_bench.interface import DEFAULT_PROFILE, PROFILES, Method
 from pidm_bench.results import DEFAULT_RESULTS, load_records, records_frame
-from pidm_bench.runner import DEFAULT_RETRIES, RunSpec, run
+from pidm_bench.runner import DEFAULT_RETRIES, RunSpec, run_all
 from pidm_bench.systems import SYSTEM_NAMES
 
 MethodLike = str | type[Method] | Method
@@ -194,7 +195,7 @@ def results_of(spec: RunSpec) -> pd.DataFrame:
 
 
 def evaluate(
-    method: MethodLike,
+    method: MethodLike | list[MethodLike],
     systems: str | list[str] = "all",
     splits: str | list[str] = "all",
     trials: int | None = None,
@@ -205,16 +206,25 @@ def evaluate(
     **options: Any,
 ) -> pd.DataFrame:
     """Run ``method`` on the frozen trials (finished trials are skipped) and return its
-    per-trial results; ``options`` are those of ``run_spec``."""
-    spec = run_spec(method, systems, splits, trials, profile, **options)
-    if spec.method_class is not None and (workers > 1 or executor is not None):
+    per-trial results; ``options`` are those of ``run_spec``. ``frame.attrs["counts"]``
+    holds what the call did per system. Given a list of methods, they run as one pool of
+    (method, system) tasks, so a worker never idles while any method has a system left
+    (``pidm-bench run --method a,b``), and the counts are by method, then system; list a
+    method whose training others reuse (pidm-dp before pure-ai and ddpm-prior) first."""
+    methods = method if isinstance(method, list) else [method]
+    specs = [run_spec(m, systems, splits, trials, profile, **options) for m in methods]
+    names = [spec.name for spec in specs]
+    if len(set(names)) != len(names):
+        raise BenchError(f"a method is named twice in {', '.join(names)}; name each once")
+    if any(spec.method_class is not None for spec in specs) and (workers > 1 or executor is not None):
         raise BenchError("a method that runs in this process cannot fan out to workers; use workers=1")
     if workers < 1:
         raise BenchError(f"workers={workers}: give at least 1")
-    counts = run(spec, executor=executor, workers=workers)
-    frame = results_of(spec)
-    frame.attrs["counts"] = counts
-    frame.attrs["results"] = str(Path(spec.results_dir) / spec.profile / spec.name)
+    counts = run_all(specs, executor=executor, workers=workers)
+    frame = pd.concat([results_of(spec) for spec in specs], ignore_index=True)
+    frame.attrs["counts"] = counts if isinstance(method, list) else counts[names[0]]
+    where = Path(specs[0].results_dir) / specs[0].profile
+    frame.attrs["results"] = str(where if isinstance(method, list) else where / names[0])
     return frame
 
 

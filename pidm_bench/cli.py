@@ -176,10 +176,17 @@ def _executor(args: argparse.Namespace):
 def cmd_run(args: argparse.Namespace) -> int:
     from pidm_bench.api import evaluate
 
+    methods = args.method.split(",")
     options = _run_options(args)
-    run_spec(args.method, **options)  # every argument checked before a Dask client connects
-    frame = evaluate(args.method, workers=args.workers, executor=_executor(args), **options)
-    return _report(frame.attrs["counts"], Path(frame.attrs["results"]))
+    for method in methods:
+        run_spec(method, **options)  # every argument checked before a Dask client connects
+    if len(methods) == 1:
+        frame = evaluate(methods[0], workers=args.workers, executor=_executor(args), **options)
+        counts = frame.attrs["counts"]
+    else:
+        frame = evaluate(methods, workers=args.workers, executor=_executor(args), **options)
+        counts = {f"{m} {system}": c for m, per in frame.attrs["counts"].items() for system, c in per.items()}
+    return _report(counts, Path(frame.attrs["results"]))
 
 
 def _report(counts: dict, where: Path) -> int:
@@ -215,20 +222,24 @@ def cmd_protocols(args: argparse.Namespace) -> int:
 
 
 def cmd_ablation(args: argparse.Namespace) -> int:
-    from pidm_bench.api import evaluate
     from pidm_bench.render.ablation import ablation_label, render_ablation
+    from pidm_bench.runner import run_all
 
     out = writable_dir(Path(args.out), "--out")
     results = Path(args.results) / "ablation"
     options = {**_run_options(args), "results_dir": results}
-    run_spec(args.method, **options)
-    counts: dict = {}
-    for lam in args.lambdas:
-        lam_options = {**options, "overrides": {**options["overrides"], "lambda_base": lam}}
-        frame = evaluate(
-            args.method, label=ablation_label(args.method, lam), workers=args.workers, **lam_options
+    specs = [  # one pool for every lambda: the variants share one trained network
+        run_spec(
+            args.method,
+            **{**options, "overrides": {**options["overrides"], "lambda_base": lam}},
+            label=ablation_label(args.method, lam),
         )
-        for system, c in frame.attrs["counts"].items():
+        for lam in args.lambdas
+    ]
+    by_label = run_all(specs, workers=args.workers)
+    counts: dict = {}
+    for lam, spec in zip(args.lambdas, specs, strict=True):
+        for system, c in by_label[spec.name].items():
             counts[f"{system} lambda={lam:g}"] = c
     print(render_ablation(results, args.profile, args.method, args.lambdas, out))
     return _report(counts, results / args.profile)
@@ -314,7 +325,7 @@ def cmd_dynamics(args: argparse.Namespace) -> int:
     systems = list(SYSTEM_NAMES) if args.system == "all" else args.system.split(",")
     for name in systems:
         get_system(name)
-    paths = write_dynamics_cards(writable_dir(Path(args.out), "--out"), systems)
+    paths = write_dynamics_cards(writable_dir(Path(args.out), "--out"), systems, args.workers)
     print("\n".join(str(p) for p in paths))
     return 0
 
@@ -415,7 +426,10 @@ def build_parser() -> argparse.ArgumentParser:
             help="run the method's worker under bubblewrap: no network, no held-out files",
         )
 
-    p = sub.add_parser("run", help="run a method on the frozen trials")
+    p = sub.add_parser(
+        "run",
+        help="run a method (or a comma list of methods, as one pool of tasks) on the frozen trials",
+    )
     run_options(p)
     p.set_defaults(func=cmd_run)
 
@@ -476,6 +490,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--system", default="all")
     p.add_argument("--out", default="leaderboard", help="cards go to OUT/dynamics/<system>.{json,md}")
+    p.add_argument("--workers", type=_POSITIVE_INT, default=1, help="systems computed in parallel processes")
     p.set_defaults(func=cmd_dynamics)
 
     p = sub.add_parser("check-plugin", help="conformance check of a method")

@@ -23,6 +23,7 @@ import json
 import time
 from collections import Counter
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -550,16 +551,25 @@ def render_card(card: dict) -> str:
     return "\n".join(lines)
 
 
-def write_dynamics_cards(out_dir: Path, systems: list[str]) -> list[Path]:
+def write_dynamics_cards(out_dir: Path, systems: list[str], workers: int = 1) -> list[Path]:
     """Write ``out_dir/dynamics/<system>.json`` (the full card) and ``<system>.md`` (the
-    short one) for each system; returns the paths written."""
+    short one) for each system, ``workers`` systems at a time in their own processes (one
+    thread each); returns the paths written."""
     folder = Path(out_dir) / "dynamics"
     folder.mkdir(parents=True, exist_ok=True)
+    if workers <= 1:
+        cards = [system_card(name) for name in systems]
+    else:
+        with ProcessPoolExecutor(workers, initializer=_one_thread) as pool:
+            cards = list(pool.map(system_card, systems))
     written = []
-    for name in systems:
-        card = system_card(name)
+    for name, card in zip(systems, cards, strict=True):
         json_path, md_path = folder / f"{name}.json", folder / f"{name}.md"
         json_path.write_text(json.dumps(card, indent=1, allow_nan=False) + "\n")
         md_path.write_text(render_card(card))
         written += [json_path, md_path]
     return written
+
+
+def _one_thread() -> None:
+    torch.set_num_threads(1)  # the systems share the cores: one thread each

@@ -216,6 +216,10 @@ class Method(ABC):
         self.system = system
         self.config = dict(config) if config is not None else self.default_config("cpu", system)
         self.device = device
+        # whether the run shows progress (``--quiet`` sets it False): a method's own progress
+        # bars follow it. Set by the runner, not a setting, so it never changes a result's
+        # identity or a cached model.
+        self.progress = True
 
     @classmethod
     def default_config(cls, profile: str, system: System | None = None) -> dict[str, Any]:

@@ -86,30 +86,47 @@ def _load_entry(method: Method, directory: Path) -> dict[str, Any] | None:
     return info
 
 
+def _fitted_at(directory: Path) -> float:
+    """When the entry in ``directory`` was fitted (epoch seconds; 0 for an entry that does
+    not say, a shipped checkpoint or one from before the field existed, or that is damaged:
+    loading it then names the damage)."""
+    try:
+        return float(json.loads((directory / INFO_NAME).read_text()).get("fitted_at", 0.0))
+    except (OSError, ValueError, TypeError, AttributeError):
+        return 0.0
+
+
 def fit_or_load(
-    method: Method, system: str, device: str = "cpu", progress: bool = True, retrain: bool = False
+    method: Method,
+    system: str,
+    device: str = "cpu",
+    progress: bool = True,
+    refit_before: float | None = None,
 ) -> dict[str, Any]:
     """Restore ``method`` from the model cache, else from the checkpoint shipped with the
-    package (``pidm_bench.shipped``), else fit it (``retrain``: fit it in any case, and
-    replace the cache entry). Returns the fit record (timing, data hashes, ``cached``)."""
+    package (``pidm_bench.shipped``), else fit it. ``refit_before`` (epoch seconds: a run's
+    start, for ``--retrain``) fits anew unless the cached entry was fitted at or after it,
+    never from a shipped checkpoint, and replaces the entry: a network that several
+    variants share is then trained once per run, not once per variant. Returns the fit
+    record (timing, data hashes, ``cached``)."""
     if not method.capabilities.trainable:
         return {"fit_seconds": 0.0, "cached": False, "training_data": {}}
     directory, key = model_directory(method, system)
     directory.parent.mkdir(parents=True, exist_ok=True)
     with FileLock(str(directory) + ".lock"):
-        if not retrain:
-            if not (directory / INFO_NAME).is_file() and not directory.exists():
-                shipped.restore(fit_name(method), system, key, directory)
-            if (directory / INFO_NAME).is_file():
-                info = _load_entry(method, directory)
-                if info is not None:
-                    return info
+        if refit_before is None and not (directory / INFO_NAME).is_file() and not directory.exists():
+            shipped.restore(fit_name(method), system, key, directory)
+        if (directory / INFO_NAME).is_file() and _fitted_at(directory) >= (refit_before or 0.0):
+            info = _load_entry(method, directory)
+            if info is not None:
+                return info
         data = make_training_data(system, progress=progress)
         start = time.perf_counter()
         facts = method.fit(data)
         seconds = time.perf_counter() - start
         info = {
             "fit_seconds": round(seconds, 3),
+            "fitted_at": time.time(),
             "training_data": data.loaded,
             "model_key": key,
             "facts": {k: v for k, v in (facts or {}).items() if k != "history"},

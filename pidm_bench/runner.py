@@ -63,7 +63,8 @@ class RunSpec:
     bubblewrap) or 'in-process' (trusted code only; ``method_class`` is then the class
     itself, for one that cannot be imported by name). ``save_reconstructions`` writes each
     scored trial's reconstruction as Parquet next to the records; ``retrain`` fits anew,
-    ignoring cached models and shipped checkpoints. ``datasets_path`` and ``cache_path``
+    ignoring shipped checkpoints and cached models made before the spec was (``created_at``),
+    so variants sharing one network train it once. ``datasets_path`` and ``cache_path``
     travel with the spec to whatever process runs it (a Dask worker has its own
     environment): set, they are the datasets and cache folders there.
     """
@@ -87,6 +88,7 @@ class RunSpec:
     method_class: type | None = None
     save_reconstructions: bool = False
     retrain: bool = False
+    created_at: float = field(default_factory=time.time)
     datasets_path: str | None = None
     cache_path: str | None = None
 
@@ -354,7 +356,7 @@ def run_system(spec: RunSpec, system: str, protocols: list[str] | None = None) -
     method rejects is a ConfigError."""
     _adopt_paths(spec)
     sys_ = get_system(system)
-    request = LoadRequest(spec.method, spec.profile, system, spec.overrides, spec.device)
+    request = LoadRequest(spec.method, spec.profile, system, spec.overrides, spec.device, spec.progress)
     host = make_host(request, spec.isolation, [spec.results_dir], cls=spec.method_class)
     try:
         if protocols is None:
@@ -413,7 +415,8 @@ def _run_on_host(spec: RunSpec, system: str, host: Any) -> dict[str, Any]:
     fit_error = setup_error
     if fit_error is None:
         try:
-            fit_info = host.fit(spec.progress, spec.fit_timeout_s, retrain=spec.retrain)
+            refit_before = spec.created_at if spec.retrain else None
+            fit_info = host.fit(spec.progress, spec.fit_timeout_s, refit_before=refit_before)
         except MethodFailure as exc:  # a method that cannot even be fitted fails all its trials
             fit_error = f"fit failed: {exc}"
     for split in spec.splits:
@@ -449,22 +452,43 @@ def run(
     """Run every system of ``spec`` (under each of ``protocols``, if given: see
     ``run_system``): in this process when ``workers`` is 1 and no executor is given,
     otherwise one task per system on ``executor`` (default: local processes)."""
+    return run_all([spec], executor, workers, protocols)[spec.name]
+
+
+def run_all(
+    specs: list[RunSpec],
+    executor: Executor | None = None,
+    workers: int = 1,
+    protocols: list[str] | None = None,
+) -> dict[str, dict[str, Any]]:
+    """Run several specs as one pool of (spec, system) tasks, in the order given, so no
+    worker idles while another method still has systems to run (several methods, or the
+    variants of an ablation, in one call). Returns the counts by spec name, then system.
+    Tasks that share a trained model (variants of one network) wait on the model cache's
+    lock, and the second loads what the first trained: list the variant that trains first."""
+    names = [spec.name for spec in specs]
+    if len(set(names)) != len(names):
+        raise ValueError(f"run_all needs distinct spec names, got {names}")
     if executor is None and workers <= 1:
-        return {s: run_system(spec, s, protocols) for s in spec.systems}
+        return {spec.name: {s: run_system(spec, s, protocols) for s in spec.systems} for spec in specs}
     own = executor is None
     if own:
         threads = max(1, (os.cpu_count() or 1) // workers)
         executor = ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(threads,))
-    quiet = RunSpec(**{**asdict(spec), "progress": False})
+    progress = any(spec.progress for spec in specs)
+    quiet = [RunSpec(**{**asdict(spec), "progress": False}) for spec in specs]
     try:
-        futures = {executor.submit(run_system, quiet, s, protocols): s for s in spec.systems}
-        done = {}
-        bar = tqdm(total=len(futures), desc=f"{spec.name} systems", disable=not spec.progress, unit="system")
+        futures = {
+            executor.submit(run_system, q, s, protocols): (q.name, s) for q in quiet for s in q.systems
+        }
+        done: dict[tuple[str, str], Any] = {}
+        desc = f"{names[0]} systems" if len(specs) == 1 else f"{len(specs)} methods x systems"
+        bar = tqdm(total=len(futures), desc=desc, disable=not progress, unit="system")
         for future in as_completed(futures):
             done[futures[future]] = future.result()
             bar.update()
         bar.close()
-        return {s: done[s] for s in spec.systems}
+        return {spec.name: {s: done[spec.name, s] for s in spec.systems} for spec in specs}
     finally:
         if own:
             executor.shutdown()

@@ -9,6 +9,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 import venv
 import zipfile
 from pathlib import Path
@@ -118,10 +119,21 @@ def test_a_shipped_checkpoint_is_used_refused_when_it_does_not_match_and_ignored
     (root / "ensemble-climatology" / "rossler" / "fit_info.json").write_text("{}")
     with pytest.warns(shipped.CheckpointWarning, match="damaged"):
         assert not shipped.restore("ensemble-climatology", "rossler", key, tmp_path / "y")
+    run_start = time.time()
     retrained = fit_or_load(
-        cls(system, cls.configure("smoke", system)), "rossler", progress=False, retrain=True
+        cls(system, cls.configure("smoke", system)), "rossler", progress=False, refit_before=run_start
     )
     assert retrained["cached"] is False
+    # a second variant of the same run (same network) loads what the first just trained
+    again = fit_or_load(
+        cls(system, cls.configure("smoke", system)), "rossler", progress=False, refit_before=run_start
+    )
+    assert again["cached"] is True and again["fitted_at"] == retrained["fitted_at"]
+    # a later --retrain run trains anew
+    later = fit_or_load(
+        cls(system, cls.configure("smoke", system)), "rossler", progress=False, refit_before=time.time()
+    )
+    assert later["cached"] is False and later["fitted_at"] > retrained["fitted_at"]
 
 
 @pytest.fixture(scope="module")

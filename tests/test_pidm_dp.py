@@ -260,3 +260,23 @@ def test_the_first_width_covers_every_channel(profile):
         system = get_system(name)
         widths = PIDMDP.default_config(profile, system)["widths"]
         assert widths[0] >= system.state_dim + system.param_dim, name
+
+
+def test_a_quiet_run_silences_the_samplers_own_progress_bar(capfd, tmp_path, monkeypatch):
+    """The cpu profile's sampler shows a bar; a run under --quiet hands the method
+    progress=False and the bar is gone, without changing the configuration's identity."""
+    from pidm_bench.batching import make_batch
+    from pidm_bench.data.api import load_test_set
+    from pidm_bench.isolation.session import LoadRequest, MethodSession
+
+    monkeypatch.setenv("PIDM_BENCH_CACHE", str(tmp_path / "cache"))  # the shipped checkpoint loads
+    batch = make_batch(load_test_set("lorenz63", "id"), [0], oracle=False)
+    configs = []
+    for progress in (True, False):
+        session = MethodSession(LoadRequest("pidm-dp", "cpu", "lorenz63", {"steps": 3}, progress=progress))
+        assert session.fit(progress=False)["cached"] is True
+        capfd.readouterr()
+        session.reconstruct(batch)
+        assert ("sample:" in capfd.readouterr().err) is progress
+        configs.append(session.describe().config)
+    assert configs[0] == configs[1]

@@ -3,6 +3,7 @@ run going on, and the leaderboard showing them."""
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -174,6 +175,38 @@ def test_systems_fan_out_to_local_processes(results_dir):
     counts = run(spec, workers=2)
     assert counts == {"lorenz63": {"skipped": 0, "ok": 2}, "rossler": {"skipped": 0, "ok": 2}}
     assert len(load_records(results_dir)) == 4
+
+
+def test_methods_share_one_pool_and_a_retrain_trains_a_shared_network_once(
+    results_dir, tmp_path, monkeypatch
+):
+    """``run --method a,b,c --workers 2``: one pool of (method, system) tasks; with
+    --retrain, pure-ai loads the network pidm-dp trained in this run instead of training it
+    again, and a later --retrain run trains anew."""
+    from pidm_bench.cli import main
+
+    monkeypatch.setenv("PIDM_BENCH_CACHE", str(tmp_path / "cache"))
+
+    def run_retrain(methods: str) -> int:
+        conditions = ["--system", "lorenz63,rossler", "--split", "id", "--trials", "2", "--profile", "smoke"]
+        where = ["--results", str(results_dir), "--workers", "2", "--quiet", "--retrain"]
+        return main(["run", "--method", methods, *conditions, *where])
+
+    assert run_retrain("pidm-dp,pure-ai,linear-interp") == 0
+    records = load_records(results_dir)
+    assert len(records) == 12 and len({(r["method"], r["system"], r["trial"]) for r in records}) == 12
+    fits = {
+        (r["method"], r["system"]): (r["timing"]["fit_cached"], r["timing"]["fit_seconds"]) for r in records
+    }
+    for system in ("lorenz63", "rossler"):
+        assert fits["pidm-dp", system][0] is False  # trained in this run, not restored
+        assert fits["pure-ai", system] == (True, fits["pidm-dp", system][1])  # the same network
+    shutil.rmtree(results_dir)
+    assert run_retrain("pidm-dp") == 0
+    assert {r["system"]: r["timing"]["fit_cached"] for r in load_records(results_dir)} == {
+        "lorenz63": False,
+        "rossler": False,
+    }
 
 
 def test_listing_methods_does_not_import_torch():

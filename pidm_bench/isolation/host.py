@@ -246,10 +246,10 @@ class WorkerHost:
         return self.description
 
     def fit(
-        self, progress: bool = True, timeout_s: float | None = None, retrain: bool = False
+        self, progress: bool = True, timeout_s: float | None = None, refit_before: float | None = None
     ) -> dict[str, Any]:
         self.start()
-        header = {"op": "fit", "progress": progress, "retrain": retrain}
+        header = {"op": "fit", "progress": progress, "refit_before": refit_before}
         reply, _ = self._call("fit", header, timeout_s=timeout_s)
         self.fit_info = dict(reply["fit_info"])
         return self.fit_info
@@ -311,11 +311,11 @@ class InProcessHost:
             raise MethodFailure(error_text(exc)) from exc
 
     def fit(
-        self, progress: bool = True, timeout_s: float | None = None, retrain: bool = False
+        self, progress: bool = True, timeout_s: float | None = None, refit_before: float | None = None
     ) -> dict[str, Any]:
         self.start()
         assert self.session is not None
-        return self._guarded(self.session.fit, progress, retrain, timeout_s=timeout_s)
+        return self._guarded(self.session.fit, progress, refit_before, timeout_s=timeout_s)
 
     def reconstruct(self, batch: ObservationBatch, timeout_s: float | None = None) -> Reconstruction:
         self.start()

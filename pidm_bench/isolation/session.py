@@ -30,13 +30,15 @@ from pidm_bench.systems import System, get_system
 @dataclass(frozen=True)
 class LoadRequest:
     """Which method to run and how: a registered name (or ``module:Class`` for a class that
-    is importable but not registered), the profile, the system, ``--set`` overrides."""
+    is importable but not registered), the profile, the system, ``--set`` overrides, and
+    whether the run shows progress (the method's own bars follow it: ``Method.progress``)."""
 
     method: str
     profile: str
     system: str
     overrides: dict[str, Any] = field(default_factory=dict)
     device: str = "cpu"
+    progress: bool = True
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
@@ -125,6 +127,7 @@ class MethodSession:
         self.system = private_copy(get_system(request.system))
         self.config = cls.configure(request.profile, self.system, request.overrides)
         self.method = cls(self.system, copy.deepcopy(self.config), request.device)
+        self.method.progress = request.progress
         self.fit_info: dict[str, Any] | None = None
 
     def describe(self) -> MethodDescription:
@@ -140,8 +143,10 @@ class MethodSession:
             package_version=self.package_version,
         )
 
-    def fit(self, progress: bool = True, retrain: bool = False) -> dict[str, Any]:
-        self.fit_info = fit_or_load(self.method, self.request.system, self.request.device, progress, retrain)
+    def fit(self, progress: bool = True, refit_before: float | None = None) -> dict[str, Any]:
+        self.fit_info = fit_or_load(
+            self.method, self.request.system, self.request.device, progress, refit_before
+        )
         count = self.method.parameter_count()
         self.fit_info["parameters"] = None if count is None else int(count)
         return self.fit_info
@@ -171,6 +176,7 @@ class MethodSession:
         """Save what was fitted, load it into a fresh instance and use that one from now on
         (the conformance check's round trip)."""
         fresh = self.cls(self.system, copy.deepcopy(self.config), self.request.device)
+        fresh.progress = self.request.progress
         with tempfile.TemporaryDirectory() as tmp:
             self.method.save(Path(tmp))
             fresh.load(Path(tmp))

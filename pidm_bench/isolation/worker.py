@@ -51,8 +51,8 @@ class Server:
             if self.session is None:
                 return {"ok": False, "kind": "protocol", "error": f"{op!r} before a method was loaded"}, {}
             if op == "fit":
-                progress, retrain = bool(header.get("progress", True)), bool(header.get("retrain", False))
-                return {"ok": True, "fit_info": self.session.fit(progress, retrain), **self._facts()}, {}
+                progress, refit_before = bool(header.get("progress", True)), header.get("refit_before")
+                return {"ok": True, "fit_info": self.session.fit(progress, refit_before), **self._facts()}, {}
             if op == "reconstruct":
                 batch = s.batch_from_message(header, arrays, self.session.system)
                 reply, out = s.reconstruction_message(self.session.reconstruct(batch))

@@ -306,7 +306,13 @@ class CSDI(Method):
             monitor=data.monitor,
         )
         return train(
-            self.net, self._loss, train_batches, lambda: val, config, desc=f"csdi {self.system.name}"
+            self.net,
+            self._loss,
+            train_batches,
+            lambda: val,
+            config,
+            desc=f"csdi {self.system.name}",
+            progress=self.progress,
         )
 
     def save(self, directory: Path) -> None:

@@ -181,6 +181,7 @@ class GRUODE(Method):
             lambda: [val_batch],
             config,
             desc=f"gru-ode {self.system.name}",
+            progress=self.progress,
         )
 
     def save(self, directory: Path) -> None:

@@ -109,7 +109,7 @@ class PIDMDP(Method):
             batch_size=int(c["batch_size"]),
             seed=int(c["seed"]),
             device=self.device,
-            progress=bool(c["progress"]),
+            progress=bool(c["progress"]) and self.progress,
         )
         facts["n_parameters"] = count_parameters(self.model)
         return facts
@@ -156,7 +156,11 @@ class PIDMDP(Method):
         )
         generators = [torch_generator(s, self.device) for s in batch.seeds]
         result = sampler.sample(
-            (self.channels, batch.mask.shape[1]), generators, loss, hook=hook, progress=bool(c["progress"])
+            (self.channels, batch.mask.shape[1]),
+            generators,
+            loss,
+            hook=hook,
+            progress=bool(c["progress"]) and self.progress,
         )
         with torch.no_grad():
             states, per_step, pooled = split_joint(result.x0, d, batch.normalisation)
