@@ -131,3 +131,42 @@ def test_a_malformed_protocol_is_one_line_naming_the_form(name):
 
     with pytest.raises(UnknownNameError, match=r"obs\{1..100\}-noise\{NN\}\[-partial\|-irregular\]"):
         get_protocol(name)
+
+
+def test_the_wins_table_counts_only_methods_not_handed_the_truth():
+    import pandas as pd
+
+    from pidm_bench.render.aggregate import SCORE
+    from pidm_bench.render.grid import winners, wins_section
+
+    rows = []
+    for protocol, order in (
+        ("obs2-noise01", "abc"),
+        ("obs2-noise20", "acb"),
+        ("obs10-noise05-partial", "abc"),
+    ):
+        for rank, method in enumerate(order):
+            for trial in range(6):
+                rows.append(
+                    {
+                        "system": "lorenz63",
+                        "protocol": protocol,
+                        "method": method,
+                        "trial": trial,
+                        SCORE: 1.0 + rank + 0.01 * trial,
+                        "oracle": method == "a",
+                    }
+                )
+    table = winners(pd.DataFrame(rows)).set_index("protocol")
+    assert set(table.best) == {"a"} and table.p.lt(0.05).all()  # a beats its runner-up on every trial
+    assert table.best_without_truth.to_dict() == {
+        "obs2-noise01": "b",
+        "obs2-noise20": "c",
+        "obs10-noise05-partial": "b",
+    }
+    section = wins_section(table.reset_index())
+    by_method = {row[0]: row[1:] for row in section.rows}
+    assert section.headers[1] == "2% observed" and "partial" in section.headers
+    assert by_method["b"][0] == "1 / 2" and by_method["c"][0] == "1 / 2"
+    assert by_method["b"][section.headers.index("partial") - 1] == "1 / 1"
+    assert "a" not in by_method

@@ -62,8 +62,9 @@ def protocol_section(frame: pd.DataFrame, protocol: str) -> Section:
 
 
 def winners(frame: pd.DataFrame) -> pd.DataFrame:
-    """Per system and protocol: the method with the lowest mean RMSE, the runner-up, and the
-    paired Wilcoxon p of the two (the win is a tie when p >= 0.05)."""
+    """Per system and protocol: the method with the lowest mean RMSE, the runner-up, the
+    paired Wilcoxon p of the two (a win with p >= 0.05 is not significant), and the best of
+    the methods that are not handed the truth (``oracle`` False)."""
     rows = []
     for (system, protocol), g in frame.groupby(["system", "protocol"]):
         means = g.groupby("method")[SCORE].mean().sort_values()
@@ -74,6 +75,8 @@ def winners(frame: pd.DataFrame) -> pd.DataFrame:
         b = g[g.method == second].set_index("trial")[SCORE]
         common = a.index.intersection(b.index)
         p = wilcoxon_paired(a.loc[common].to_numpy(), b.loc[common].to_numpy())
+        oracles = set(g.loc[g.oracle.fillna(False).astype(bool), "method"])
+        fair = means[[m not in oracles for m in means.index]]
         rows.append(
             {
                 "system": system,
@@ -83,13 +86,18 @@ def winners(frame: pd.DataFrame) -> pd.DataFrame:
                 "second": second,
                 "second_rmse": float(means.iloc[1]),
                 "p": p,
+                "best_without_truth": fair.index[0] if len(fair) else None,
+                "best_without_truth_rmse": float(fair.iloc[0]) if len(fair) else float("nan"),
             }
         )
     return pd.DataFrame(rows)
 
 
-def winners_section(frame: pd.DataFrame) -> Section:
-    table = winners(frame)
+def _significance(p: float) -> str:
+    return f"p = {p:.3g}" if np.isfinite(p) and p < 0.05 else f"not significant (p = {p:.2g})"
+
+
+def winners_section(frame: pd.DataFrame, table: pd.DataFrame) -> Section:
     rows = []
     for protocol in GRIDS["all"]:
         for system in SYSTEM_NAMES:
@@ -97,24 +105,72 @@ def winners_section(frame: pd.DataFrame) -> Section:
             if hit.empty:
                 continue
             r = hit.iloc[0]
-            verdict = "tie" if not np.isfinite(r.p) or r.p >= 0.05 else f"p = {r.p:.3g}"
+            fair = (
+                MISSING
+                if r.best_without_truth is None
+                else f"{r.best_without_truth} ({r.best_without_truth_rmse:.3f})"
+            )
             rows.append(
                 [
                     protocol,
                     system,
                     f"{r.best} ({r.best_rmse:.3f})",
                     f"{r.second} ({r.second_rmse:.3f})",
-                    verdict,
+                    _significance(r.p),
+                    fair,
                 ]
             )
+    oracles = ", ".join(sorted(set(frame.loc[frame.oracle.fillna(False).astype(bool), "method"]))) or "none"
     return Section(
         "winners",
         "Which method wins where",
-        ["protocol", "system", "best (mean RMSE)", "runner-up", "best vs runner-up (paired Wilcoxon)"],
+        [
+            "protocol",
+            "system",
+            "best (mean RMSE)",
+            "runner-up",
+            "best vs runner-up (paired Wilcoxon)",
+            "best without the truth",
+        ],
         rows,
-        [f"Over the first {TRIALS} ID trials; a win with p >= 0.05 is a tie with the runner-up."],
-        "The lowest mean RMSE on each system under each protocol, oracles included (enkf, enks are handed "
-        "the true parameters).",
+        [
+            f"Over the first {TRIALS} ID trials; a win with p >= 0.05 is not significant: the two are "
+            "not shown to differ, which is not a showing that they are equal."
+        ],
+        f"The lowest mean RMSE on each system under each protocol, oracles included (handed the true "
+        f"parameters: {oracles}); the last column ranks only the methods that are not.",
+    )
+
+
+def _setting(protocol: str) -> str:
+    kind = get_protocol(protocol).kind
+    return f"{100 * get_protocol(protocol).density:g}% observed" if kind == "full" else kind
+
+
+def wins_section(table: pd.DataFrame) -> Section:
+    """How the ranking moves across the grid: per method, in how many of the (system, noise)
+    cells at each observed fraction (and on the partial and irregular protocols) it is the
+    best of the methods not handed the truth."""
+    settings = list(dict.fromkeys(_setting(p) for p in GRIDS["all"]))
+    fair = table.dropna(subset=["best_without_truth"]) if not table.empty else table
+    fair = fair.assign(setting=[_setting(p) for p in fair.protocol])
+    cells = fair.groupby("setting").size()
+    counts = fair.groupby(["best_without_truth", "setting"]).size()
+    methods = sorted(fair.best_without_truth.unique(), key=lambda m: -counts[m].sum())
+    rows = [
+        [m, *[f"{counts.get((m, s), 0)} / {cells.get(s, 0)}" if s in cells else MISSING for s in settings]]
+        for m in methods
+    ]
+    return Section(
+        "wins",
+        "How the ranking moves: wins of the methods not handed the truth",
+        ["method", *settings],
+        rows,
+        [
+            "A win: the lowest mean RMSE among the non-oracle methods on one system under one protocol "
+            "(each observed fraction has 4 noise levels x 5 systems); significance per cell is in the "
+            "table above."
+        ],
     )
 
 
@@ -214,10 +270,11 @@ def write_grid(results_dir: Path, profile: str, out_dir: Path) -> list[Path]:
             ["No sweep results yet: run 'pidm-bench sweep --method M --grid all'."],
         )
     figure = grid_figure(frame, out_dir / "figures" / "grid_rmse.svg")
-    winning = winners_section(frame)
+    table = winners(frame)
+    winning = winners_section(frame, table)
     if figure is not None:
         winning.figure = figure.relative_to(out_dir).as_posix()
-    sections = [winning, partial_section(frame)]
+    sections = [wins_section(table), winning, partial_section(frame)]
     sections += [protocol_section(frame, p) for p in GRIDS["all"] if (frame.protocol == p).any()]
     notes = [
         f"profile {profile}; the paper's point is obs10-noise05. Figure: mean RMSE against the observed "
