@@ -209,9 +209,16 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from pidm_bench.sweep import sweep
 
     options = {k: v for k, v in _run_options(args).items() if k not in ("splits", "protocol", "trials")}
-    by_protocol = sweep(args.method, args.grid, args.trials or DEFAULT_SWEEP_TRIALS, args.workers, **options)
-    counts = {f"{system} {protocol}": c for protocol, per in by_protocol.items() for system, c in per.items()}
-    return _report(counts, Path(args.results) / args.profile / args.method)
+    methods = args.method.split(",")
+    by_method = sweep(methods, args.grid, args.trials or DEFAULT_SWEEP_TRIALS, args.workers, **options)
+    counts = {
+        f"{method if len(methods) > 1 else ''} {system} {protocol}".strip(): c
+        for method, by_protocol in by_method.items()
+        for protocol, per in by_protocol.items()
+        for system, c in per.items()
+    }
+    where = Path(args.results) / args.profile
+    return _report(counts, where / methods[0] if len(methods) == 1 else where)
 
 
 def cmd_protocols(args: argparse.Namespace) -> int:

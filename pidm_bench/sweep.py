@@ -11,7 +11,7 @@ from typing import Any
 from pidm_bench.api import MethodLike, run_spec
 from pidm_bench.data.protocols import GRIDS, get_protocol
 from pidm_bench.errors import UnknownNameError
-from pidm_bench.runner import run
+from pidm_bench.runner import run_all
 from pidm_bench.systems import SYSTEMS
 
 DEFAULT_TRIALS = 10
@@ -44,7 +44,7 @@ def protocol_rows() -> list[dict[str, str]]:
 
 
 def sweep(
-    method: MethodLike,
+    method: MethodLike | list[MethodLike],
     grid: str = "all",
     trials: int = DEFAULT_TRIALS,
     workers: int = 1,
@@ -52,8 +52,13 @@ def sweep(
 ) -> dict[str, dict[str, Any]]:
     """Run ``method`` under every protocol of ``grid`` on the ID split, one method host per
     system for the whole grid (loaded and fitted once); returns the counts per protocol and
-    system. ``options`` are ``pidm_bench.api.run_spec``'s."""
+    system. A list of methods runs as one pool of (method, system) tasks and returns the
+    counts by method, then protocol and system. ``options`` are ``pidm_bench.api.run_spec``'s."""
     protocols = grid_protocols(grid)
-    spec = run_spec(method, trials=trials, **{**options, "splits": ["id"]})
-    by_system = run(spec, workers=workers, protocols=protocols)
-    return {p: {system: counts[p] for system, counts in by_system.items()} for p in protocols}
+    methods = method if isinstance(method, list) else [method]
+    specs = [run_spec(m, trials=trials, **{**options, "splits": ["id"]}) for m in methods]
+    by_method = {
+        name: {p: {system: counts[p] for system, counts in by_system.items()} for p in protocols}
+        for name, by_system in run_all(specs, workers=workers, protocols=protocols).items()
+    }
+    return by_method if isinstance(method, list) else by_method[specs[0].name]
