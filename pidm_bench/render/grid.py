@@ -152,15 +152,17 @@ def wins_section(table: pd.DataFrame) -> Section:
     cells at each observed fraction (and on the partial and irregular protocols) it is the
     best of the methods not handed the truth."""
     settings = list(dict.fromkeys(_setting(p) for p in GRIDS["all"]))
+    rows = []
     fair = table.dropna(subset=["best_without_truth"]) if not table.empty else table
-    fair = fair.assign(setting=[_setting(p) for p in fair.protocol])
-    cells = fair.groupby("setting").size()
-    counts = fair.groupby(["best_without_truth", "setting"]).size()
-    methods = sorted(fair.best_without_truth.unique(), key=lambda m: -counts[m].sum())
-    rows = [
-        [m, *[f"{counts.get((m, s), 0)} / {cells.get(s, 0)}" if s in cells else MISSING for s in settings]]
-        for m in methods
-    ]
+    if not fair.empty:  # a grid with one method has no comparisons
+        fair = fair.assign(setting=[_setting(p) for p in fair.protocol])
+        cells = fair.groupby("setting").size()
+        counts = fair.groupby(["best_without_truth", "setting"]).size()
+        methods = sorted(fair.best_without_truth.unique(), key=lambda m: -counts[m].sum())
+        rows = [
+            [m, *[f"{counts.get((m, s), 0)} / {cells[s]}" if s in cells else MISSING for s in settings]]
+            for m in methods
+        ]
     return Section(
         "wins",
         "How the ranking moves: wins of the methods not handed the truth",
