@@ -16,24 +16,23 @@ cd "$(dirname "$0")/.."
 methods=("$@")
 [ ${#methods[@]} -gt 0 ] || methods=(pidm-dp gru-ode esn csdi pure-ai ddpm-prior enks-aug enks enkf-aug enkf cubic-spline linear-interp)
 
-# CPU seconds (user + system) of every child process that has finished so far: bash's
-# `times` prints them on its second line as "XmY.YYYs XmY.YYYs". It must run in this shell
-# (in a $(...) subshell it would report the subshell's own children: none), so it writes a
-# file that child_cpu reads.
-times_file=$(mktemp)
-trap 'rm -f "$times_file"' EXIT
-child_cpu() { tail -n 1 "$times_file" | awk '{ split($1, u, /[ms]/); split($2, s, /[ms]/); print 60 * u[1] + u[2] + 60 * s[1] + s[2] }'; }
+# CPU seconds the whole machine has spent busy (user, nice, system, irq, softirq in
+# /proc/stat): the method workers run in sandboxes and pools whose usage bash's `times`
+# never sees, so the steps are measured machine-wide; run it on an otherwise idle machine.
+tick=$(getconf CLK_TCK)
+busy_cpu() { awk -v t="$tick" '/^cpu / { print ($2 + $3 + $4 + $7 + $8) / t }' /proc/stat; }
 now() { date +%s.%N; }
 
 start=$(now)
+cpu_start=$(busy_cpu)
 rows=()
 failed=()
 step() {  # step LABEL COMMAND...: run it, time it, remember a failure and go on
   local label=$1; shift
   local t0 c0 t1 c1
-  times > "$times_file"; t0=$(now); c0=$(child_cpu)
+  t0=$(now); c0=$(busy_cpu)
   "$@" || failed+=("$label")
-  times > "$times_file"; t1=$(now); c1=$(child_cpu)
+  t1=$(now); c1=$(busy_cpu)
   rows+=("$(awk -v l="$label" -v w0="$t0" -v w1="$t1" -v c0="$c0" -v c1="$c1" \
     'BEGIN { printf "| %-13s | %10.1f | %14.1f |", l, (w1 - w0) / 60, (c1 - c0) / 60 }')")
 }
@@ -53,9 +52,8 @@ echo "|---------------|-----------:|---------------:|"
 printf '%s\n' "${rows[@]}"
 echo
 sed -n '/^| method/,/^$/p' leaderboard/leaderboard_cost.md
-times > "$times_file"
-awk -v w0="$start" -v w1="$(now)" -v c="$(child_cpu)" -v n="$(nproc)" \
-  'BEGIN { printf "total: %.1f min wall on %d cores, %.1f core-min of CPU\n", (w1 - w0) / 60, n, c / 60 }'
+awk -v w0="$start" -v w1="$(now)" -v c="$(busy_cpu)" -v c0="$cpu_start" -v n="$(nproc)" \
+  'BEGIN { printf "total: %.1f min wall on %d cores, %.1f core-min of CPU\n", (w1 - w0) / 60, n, (c - c0) / 60 }'
 if [ ${#failed[@]} -gt 0 ]; then
   echo "steps with failures: ${failed[*]} (their records say why; rerun to retry)" >&2
   exit 1
