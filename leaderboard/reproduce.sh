@@ -52,6 +52,8 @@ echo "|---------------|-----------:|---------------:|"
 printf '%s\n' "${rows[@]}"
 echo
 sed -n '/^| method/,/^$/p' leaderboard/leaderboard_cost.md
+echo "Are the models this run trained the ones the package ships (byte for byte)?"
+pidm-bench checkpoints compare
 awk -v w0="$start" -v w1="$(now)" -v c="$(busy_cpu)" -v c0="$cpu_start" -v n="$(nproc)" \
   'BEGIN { printf "total: %.1f min wall on %d cores, %.1f core-min of CPU\n", (w1 - w0) / 60, n, (c - c0) / 60 }'
 if [ ${#failed[@]} -gt 0 ]; then

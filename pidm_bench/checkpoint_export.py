@@ -1,5 +1,7 @@
 """``pidm-bench checkpoints``: which trained models ship with the package, whether they
-are the models the current profiles ask for, and writing them from the model cache."""
+are the models the current profiles ask for, whether the models trained here (the model
+cache, e.g. after ``reproduce.sh --retrain``) are them byte for byte, and writing them
+from the model cache."""
 
 from __future__ import annotations
 
@@ -71,4 +73,26 @@ def shipped_rows(profile: str) -> list[dict[str, Any]]:
                     "matches the profile": "yes" if card["model_key"] == key else f"no ({card['model_key']})",
                 }
             )
+    return rows
+
+
+def compare_rows(profile: str) -> list[dict[str, Any]]:
+    """Per shipped checkpoint: is the model cached here (trained on this machine, or
+    restored) byte-identical to it? After a ``--retrain`` run this says whether the commit
+    trains exactly the models it ships."""
+    rows = []
+    for name in OFFICIAL_LEARNED:
+        for system in SYSTEM_NAMES:
+            method = _method(name, system, profile)
+            directory, key = model_directory(method, system)
+            if not (shipped.checkpoint_dir(fit_name(method), system) / shipped.MANIFEST).is_file():
+                verdict = "nothing shipped"
+            elif not (directory / "fit_info.json").is_file():
+                verdict = "not cached here (train it with pidm-bench run --retrain)"
+            else:
+                differing = shipped.differing_files(directory, fit_name(method), system)
+                info = json.loads((directory / "fit_info.json").read_text())
+                origin = "restored from it" if info.get("shipped_checkpoint") else "trained here"
+                verdict = f"differs: {', '.join(differing)}" if differing else f"identical ({origin})"
+            rows.append({"method": name, "system": system, "model_key": key, "cached model": verdict})
     return rows

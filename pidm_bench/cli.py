@@ -316,10 +316,12 @@ def cmd_merge(args: argparse.Namespace) -> int:
 
 
 def cmd_checkpoints(args: argparse.Namespace) -> int:
-    from pidm_bench.checkpoint_export import export_checkpoints, shipped_rows
+    from pidm_bench.checkpoint_export import compare_rows, export_checkpoints, shipped_rows
 
     if args.action == "export":
         rows = export_checkpoints(_names(args.method), _names(args.system), args.profile)
+    elif args.action == "compare":
+        rows = compare_rows(args.profile)
     else:
         rows = shipped_rows(args.profile)
     print(tabulate(rows, headers="keys", tablefmt="github"))
@@ -486,7 +488,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_merge)
 
     p = sub.add_parser("checkpoints", help="the trained models shipped with the package")
-    p.add_argument("action", choices=["list", "export"])
+    p.add_argument(
+        "action",
+        choices=["list", "compare", "export"],
+        help="list: what ships; compare: are the models in the cache (trained here) byte-identical to "
+        "it; export: write the cached models as the shipped ones",
+    )
     p.add_argument("--method", default=",".join(OFFICIAL_LEARNED), help="export: methods (comma list)")
     p.add_argument("--system", default="all")
     p.add_argument("--profile", default=DEFAULT_PROFILE, choices=PROFILES)

@@ -71,6 +71,19 @@ def restore(fit_name: str, system: str, key: str, into: Path, root: Path | None 
     return True
 
 
+def differing_files(cache_entry: Path, fit_name: str, system: str, root: Path | None = None) -> list[str]:
+    """The weight files of the shipped checkpoint that the cache entry ``cache_entry`` (a
+    model trained here, e.g. by ``--retrain``) does not reproduce byte for byte (its
+    ``fit_info.json`` holds timings and is left out)."""
+    card = json.loads((checkpoint_dir(fit_name, system, root) / MANIFEST).read_text())
+    return [
+        name
+        for name, digest in sorted(card["files"].items())
+        if name != "fit_info.json"
+        and (not (cache_entry / name).is_file() or _sha256(cache_entry / name) != digest)
+    ]
+
+
 def export(cache_entry: Path, fit_name: str, system: str, root: Path | None = None) -> dict[str, Any]:
     """Write the cache entry ``cache_entry`` (a folder of ``pidm_bench.model_cache``) as the
     shipped checkpoint of ``fit_name`` on ``system``; returns its card."""

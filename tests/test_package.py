@@ -107,6 +107,14 @@ def test_a_shipped_checkpoint_is_used_refused_when_it_does_not_match_and_ignored
     root = tmp_path / "checkpoints"
     card = shipped.export(entry, "ensemble-climatology", "rossler", root)
     assert card["model_key"] == key and set(card["files"]) >= {"fit_info.json"}
+    # what `pidm-bench checkpoints compare` reports: a model trained here against the shipped one
+    assert shipped.differing_files(entry, "ensemble-climatology", "rossler", root) == []
+    retrained = tmp_path / "retrained"
+    shutil.copytree(entry, retrained)
+    weights = next(p for p in sorted(retrained.iterdir()) if p.name != "fit_info.json")
+    weights.write_bytes(weights.read_bytes() + b"\0")
+    (retrained / "fit_info.json").write_text("{}")  # timings differ on every fit: not compared
+    assert shipped.differing_files(retrained, "ensemble-climatology", "rossler", root) == [weights.name]
     monkeypatch.setattr(shipped, "SHIPPED", root)
     monkeypatch.setenv("PIDM_BENCH_CACHE", str(tmp_path / "fresh-cache"))  # a fresh machine
     info = fit_or_load(cls(system, cls.configure("smoke", system)), "rossler", progress=False)
