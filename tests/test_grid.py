@@ -155,6 +155,7 @@ def test_the_wins_table_counts_only_methods_not_handed_the_truth():
                         "trial": trial,
                         SCORE: 1.0 + rank + 0.01 * trial,
                         "oracle": method == "a",
+                        "t.parameters": 1000 if method == "c" else None,
                     }
                 )
     table = winners(pd.DataFrame(rows)).set_index("protocol")
@@ -170,3 +171,5 @@ def test_the_wins_table_counts_only_methods_not_handed_the_truth():
     assert by_method["b"][0] == "1 / 2" and by_method["c"][0] == "1 / 2"
     assert by_method["b"][section.headers.index("partial") - 1] == "1 / 1"
     assert "a" not in by_method
+    learned = wins_section(table.reset_index(), "best_learned").rows
+    assert [row[0] for row in learned] == ["c"] and learned[0][1] == "2 / 2"  # c is the only learned one

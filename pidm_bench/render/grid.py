@@ -77,6 +77,9 @@ def winners(frame: pd.DataFrame) -> pd.DataFrame:
         p = wilcoxon_paired(a.loc[common].to_numpy(), b.loc[common].to_numpy())
         oracles = set(g.loc[g.oracle.fillna(False).astype(bool), "method"])
         fair = means[[m not in oracles for m in means.index]]
+        # learned: a model with trainable parameters (the ensembles fit only a climatology)
+        learned = set(g.loc[g["t.parameters"].notna(), "method"]) if "t.parameters" in g else set()
+        best_learned = means[[m in learned for m in means.index]]
         rows.append(
             {
                 "system": system,
@@ -88,6 +91,7 @@ def winners(frame: pd.DataFrame) -> pd.DataFrame:
                 "p": p,
                 "best_without_truth": fair.index[0] if len(fair) else None,
                 "best_without_truth_rmse": float(fair.iloc[0]) if len(fair) else float("nan"),
+                "best_learned": best_learned.index[0] if len(best_learned) else None,
             }
         )
     return pd.DataFrame(rows)
@@ -147,31 +151,43 @@ def _setting(protocol: str) -> str:
     return f"{100 * get_protocol(protocol).density:g}% observed" if kind == "full" else kind
 
 
-def wins_section(table: pd.DataFrame) -> Section:
+_WINS = {
+    "best_without_truth": ("wins", "the methods not handed the truth", "the non-oracle methods"),
+    "best_learned": (
+        "learned-wins",
+        "the learned methods alone",
+        "the learned methods (a model with trainable parameters)",
+    ),
+}
+
+
+def wins_section(table: pd.DataFrame, column: str = "best_without_truth") -> Section:
     """How the ranking moves across the grid: per method, in how many of the (system, noise)
     cells at each observed fraction (and on the partial and irregular protocols) it is the
-    best of the methods not handed the truth."""
+    best of the methods not handed the truth (``column`` 'best_without_truth') or of the
+    learned methods ('best_learned')."""
+    key, whose, among = _WINS[column]
     settings = list(dict.fromkeys(_setting(p) for p in GRIDS["all"]))
     rows = []
-    fair = table.dropna(subset=["best_without_truth"]) if not table.empty else table
+    fair = table.dropna(subset=[column]) if not table.empty and column in table else pd.DataFrame()
     if not fair.empty:  # a grid with one method has no comparisons
         fair = fair.assign(setting=[_setting(p) for p in fair.protocol])
         cells = fair.groupby("setting").size()
-        counts = fair.groupby(["best_without_truth", "setting"]).size()
-        methods = sorted(fair.best_without_truth.unique(), key=lambda m: -counts[m].sum())
+        counts = fair.groupby([column, "setting"]).size()
+        methods = sorted(fair[column].unique(), key=lambda m: -counts[m].sum())
         rows = [
             [m, *[f"{counts.get((m, s), 0)} / {cells[s]}" if s in cells else MISSING for s in settings]]
             for m in methods
         ]
     return Section(
-        "wins",
-        "How the ranking moves: wins of the methods not handed the truth",
+        key,
+        f"How the ranking moves: wins of {whose}",
         ["method", *settings],
         rows,
         [
-            "A win: the lowest mean RMSE among the non-oracle methods on one system under one protocol "
-            "(each observed fraction has 4 noise levels x 5 systems); significance per cell is in the "
-            "table above."
+            f"A win: the lowest mean RMSE among {among} on one system under one protocol (each observed "
+            "fraction has 4 noise levels x 5 systems; a method that skips a protocol is not counted "
+            "there); whether a win is significant is in the 'which method wins where' table."
         ],
     )
 
@@ -276,7 +292,7 @@ def write_grid(results_dir: Path, profile: str, out_dir: Path) -> list[Path]:
     winning = winners_section(frame, table)
     if figure is not None:
         winning.figure = figure.relative_to(out_dir).as_posix()
-    sections = [wins_section(table), winning, partial_section(frame)]
+    sections = [wins_section(table), wins_section(table, "best_learned"), winning, partial_section(frame)]
     sections += [protocol_section(frame, p) for p in GRIDS["all"] if (frame.protocol == p).any()]
     notes = [
         f"profile {profile}; the paper's point is obs10-noise05. Figure: mean RMSE against the observed "
