@@ -213,18 +213,15 @@ def evaluate(
     method whose training others reuse (pidm-dp before pure-ai and ddpm-prior) first."""
     methods = method if isinstance(method, list) else [method]
     specs = [run_spec(m, systems, splits, trials, profile, **options) for m in methods]
-    names = [spec.name for spec in specs]
-    if len(set(names)) != len(names):
-        raise BenchError(f"a method is named twice in {', '.join(names)}; name each once")
     if any(spec.method_class is not None for spec in specs) and (workers > 1 or executor is not None):
         raise BenchError("a method that runs in this process cannot fan out to workers; use workers=1")
     if workers < 1:
         raise BenchError(f"workers={workers}: give at least 1")
     counts = run_all(specs, executor=executor, workers=workers)
     frame = pd.concat([results_of(spec) for spec in specs], ignore_index=True)
-    frame.attrs["counts"] = counts if isinstance(method, list) else counts[names[0]]
+    frame.attrs["counts"] = counts if isinstance(method, list) else counts[specs[0].name]
     where = Path(specs[0].results_dir) / specs[0].profile
-    frame.attrs["results"] = str(where if isinstance(method, list) else where / names[0])
+    frame.attrs["results"] = str(where if isinstance(method, list) else where / specs[0].name)
     return frame
 
 

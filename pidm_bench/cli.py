@@ -180,13 +180,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     options = _run_options(args)
     for method in methods:
         run_spec(method, **options)  # every argument checked before a Dask client connects
-    if len(methods) == 1:
-        frame = evaluate(methods[0], workers=args.workers, executor=_executor(args), **options)
-        counts = frame.attrs["counts"]
-    else:
-        frame = evaluate(methods, workers=args.workers, executor=_executor(args), **options)
-        counts = {f"{m} {system}": c for m, per in frame.attrs["counts"].items() for system, c in per.items()}
-    return _report(counts, Path(frame.attrs["results"]))
+    frame = evaluate(methods, workers=args.workers, executor=_executor(args), **options)
+    return _report_methods(frame.attrs["counts"], Path(frame.attrs["results"]))
 
 
 def _report(counts: dict, where: Path) -> int:
@@ -205,20 +200,28 @@ def _report(counts: dict, where: Path) -> int:
     return 0
 
 
+def _report_methods(by_method: dict[str, dict], where: Path) -> int:
+    """``_report`` of one or several methods' counts (by method, then condition): a row per
+    condition, named by its method too when there are several; ``where`` is the profile's
+    results folder."""
+    several = len(by_method) > 1
+    counts = {(f"{m} {k}" if several else k): c for m, per in by_method.items() for k, c in per.items()}
+    return _report(counts, where if several else where / next(iter(by_method)))
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     from pidm_bench.sweep import sweep
 
     options = {k: v for k, v in _run_options(args).items() if k not in ("splits", "protocol", "trials")}
     methods = args.method.split(",")
     by_method = sweep(methods, args.grid, args.trials or DEFAULT_SWEEP_TRIALS, args.workers, **options)
-    counts = {
-        f"{method if len(methods) > 1 else ''} {system} {protocol}".strip(): c
+    by_condition = {
+        method: {
+            f"{system} {protocol}": c for protocol, per in by_protocol.items() for system, c in per.items()
+        }
         for method, by_protocol in by_method.items()
-        for protocol, per in by_protocol.items()
-        for system, c in per.items()
     }
-    where = Path(args.results) / args.profile
-    return _report(counts, where / methods[0] if len(methods) == 1 else where)
+    return _report_methods(by_condition, Path(args.results) / args.profile)
 
 
 def cmd_protocols(args: argparse.Namespace) -> int:

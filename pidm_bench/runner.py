@@ -34,6 +34,7 @@ from pidm_bench.data.paths import CACHE_ENV, DATASETS_ENV
 from pidm_bench.data.protocols import DEFAULT_PROTOCOL, get_protocol
 from pidm_bench.data.splits import TEST_SPLITS
 from pidm_bench.data.store import TestSet
+from pidm_bench.errors import BenchError
 from pidm_bench.interface import DEFAULT_PROFILE, Reconstruction
 from pidm_bench.isolation.host import MethodFailure, make_host
 from pidm_bench.isolation.lifetime import die_with_parent
@@ -468,7 +469,7 @@ def run_all(
     lock, and the second loads what the first trained: list the variant that trains first."""
     names = [spec.name for spec in specs]
     if len(set(names)) != len(names):
-        raise ValueError(f"run_all needs distinct spec names, got {names}")
+        raise BenchError(f"a method is named twice in {', '.join(names)}; name each once")
     if executor is None and workers <= 1:
         return {spec.name: {s: run_system(spec, s, protocols) for s in spec.systems} for spec in specs}
     own = executor is None

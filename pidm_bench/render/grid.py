@@ -147,8 +147,8 @@ def winners_section(frame: pd.DataFrame, table: pd.DataFrame) -> Section:
 
 
 def _setting(protocol: str) -> str:
-    kind = get_protocol(protocol).kind
-    return f"{100 * get_protocol(protocol).density:g}% observed" if kind == "full" else kind
+    parsed = get_protocol(protocol)
+    return f"{100 * parsed.density:g}% observed" if parsed.kind == "full" else parsed.kind
 
 
 _WINS = {
