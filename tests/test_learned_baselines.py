@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.linalg
 import torch
 
 from pidm_bench.data.cache import trajectories
@@ -162,6 +163,52 @@ def test_esn_beats_linear_interpolation_where_its_forecast_spans_the_gaps():
     linear = LinearInterp(system, {}).reconstruct(batch).states
     esn_rmse = rmse_per_trial(esn.reconstruct(batch).states, truth).mean()
     assert esn_rmse < 0.85 * rmse_per_trial(linear, truth).mean()
+
+
+def test_esn_validates_its_candidate_readouts_as_one_batch_exactly_as_one_by_one(problem):
+    """The fit runs its grid of readouts (input scale x training noise x ridge) through the
+    closed loop as one batch, and the training noises through the reservoir as one batch:
+    every score, and the readout chosen, must be what each candidate gives alone."""
+    data, batch, _ = problem
+    esn = ESN(SYSTEM, {**ESN.default_config("smoke", SYSTEM), "n_train": 8, "n_val": 4})
+    facts = esn.fit(data)
+    c, norm = esn.config, data.normalisation
+    u = norm.normalise_states(data.load("train", c["n_train"]).states)
+    val = data.load("val", c["n_val"])
+    mask, y_norm = observe_split(val.states, norm, seed=c["seed"])
+    truth = norm.normalise_states(val.states)
+    for scale in c["input_scale_grid"]:
+        for noise in c["noise_grid"]:
+            rng = np.random.default_rng([c["seed"], int(noise * 1e6)])
+            driven = esn._teacher_forced(u + noise * rng.standard_normal(u.shape), scale)
+            feats = esn._features(driven[:, c["washout"] :]).reshape(-1, esn._n_features())
+            targets = u[:, c["washout"] + 1 :].reshape(-1, u.shape[-1])
+            for beta in c["ridge_grid"]:
+                gram = feats.T @ feats + beta * np.eye(feats.shape[1])
+                w = scipy.linalg.solve(gram, feats.T @ targets, assume_a="pos").T
+                (alone,) = esn._closed_loop(mask, np.nan_to_num(y_norm), w[None], np.array([scale]))
+                label = f"input_scale={scale:g},noise={noise:g},ridge={beta:g}"
+                np.testing.assert_allclose(
+                    np.sqrt(np.mean((alone - truth) ** 2)), facts["val_rmse_norm"][label], rtol=1e-9
+                )
+    assert len(facts["val_rmse_norm"]) == len(c["input_scale_grid"]) * len(c["noise_grid"]) * len(
+        c["ridge_grid"]
+    )
+    assert facts["val_rmse_norm"][
+        f"input_scale={facts['input_scale']:g},noise={facts['train_noise']:g},ridge={facts['ridge']:g}"
+    ] == min(facts["val_rmse_norm"].values())
+    # a test batch: each trial's reconstruction does not depend on the other readouts in the batch
+    observed = batch.mask[:, :, None] & np.isfinite(batch.y_norm)
+    two = esn._closed_loop(
+        observed,
+        np.nan_to_num(batch.y_norm),
+        np.stack([esn.w_out, 2 * esn.w_out]),
+        np.array([esn.input_scale, 0.5]),
+    )
+    (one,) = esn._closed_loop(
+        observed, np.nan_to_num(batch.y_norm), esn.w_out[None], np.array([esn.input_scale])
+    )
+    np.testing.assert_array_equal(two[0], one)
 
 
 def test_csdi_sampling_settings_reuse_the_trained_network():

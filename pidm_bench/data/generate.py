@@ -12,8 +12,6 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import solve_ivp
-from scipy.signal import find_peaks
 
 from pidm_bench.systems.base import System
 
@@ -76,6 +74,10 @@ def simulate(
         return (bound if t >= t_kept else 5.0 * bound) - float(np.max(np.abs(x)))
 
     out_of_bounds.terminal = True
+    # imported here: every process that only reads frozen data (each method's worker,
+    # every run) would otherwise pay about 1 s of scipy.integrate and scipy.signal imports
+    from scipy.integrate import solve_ivp
+
     try:
         with np.errstate(all="ignore"):
             sol = solve_ivp(
@@ -122,6 +124,8 @@ def classify_regime(states: np.ndarray, tail: int = 300) -> str:
     scale = max(1.0, float(np.max(np.abs(last.mean(axis=0)))))
     if float(np.max(last.std(axis=0))) < 0.01 * scale:
         return "fixed_point"
+    from scipy.signal import find_peaks  # imported here: see solve_ivp above
+
     channel = states[:, int(np.argmax(states.var(axis=0)))]
     peaks, _ = find_peaks(channel)
     peaks = peaks[(peaks > 0) & (peaks < len(channel) - 1)]

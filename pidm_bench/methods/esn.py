@@ -138,9 +138,9 @@ class ESN(Method):
         )
         return w_in, (w * (c["spectral_radius"] / radius)).toarray()
 
-    def _step(self, r: np.ndarray, u: np.ndarray, input_scale: float) -> np.ndarray:
+    def _step(self, r: np.ndarray, u: np.ndarray, input_scale: float | np.ndarray) -> np.ndarray:
         """One leaky reservoir update for a batch: r (B, n), u (B, D), input weights
-        ``input_scale * w_in_unit``."""
+        ``input_scale * w_in_unit`` (a scalar, or one scale per row, shape (B, 1))."""
         a = self.config["leak"]
         return (1.0 - a) * r + a * np.tanh(r @ self.w_res.T + input_scale * (u @ self.w_in_unit.T))
 
@@ -161,42 +161,62 @@ class ESN(Method):
         return states
 
     def _closed_loop(
-        self, mask: np.ndarray, y_norm: np.ndarray, w_out: np.ndarray, input_scale: float
+        self, mask: np.ndarray, y_norm: np.ndarray, w_outs: np.ndarray, input_scales: np.ndarray
     ) -> np.ndarray:
-        """Reconstruction (B, L, D), normalised: the network starts from r = 0 at each trial's
+        """Reconstructions (K, B, L, D), normalised, one per readout ``w_outs`` (K, D, F) with
+        its input scale ``input_scales`` (K,): the network starts from r = 0 at each trial's
         first observation and feeds back its own prediction except where an observation
         exists (per entry: ``mask`` is (B, L) for whole observed steps or (B, L, D) for
         observed entries, as under partial observation); before the first observation the
-        first observed value is held."""
-        n_trials, n_steps, _ = y_norm.shape
+        first observed value is held.
+
+        The K readouts run as one batch of K x B rows (row k B + b: trial b under readout
+        k), so each step reads the reservoir matrix once for all of them, which is what
+        makes validating a fit's candidate readouts cheap; every row comes out as it would
+        alone."""
+        n_trials, n_steps, dim = y_norm.shape
+        k = len(w_outs)
         entries = np.broadcast_to(mask[..., None], y_norm.shape) if mask.ndim == 2 else mask
         first = entries.any(axis=-1).argmax(axis=1)
-        rows = np.arange(n_trials)
-        out = np.broadcast_to(y_norm[rows, first][:, None], y_norm.shape).copy()
-        r = np.zeros((n_trials, self.config["units"]))
+        held = y_norm[np.arange(n_trials), first]
+        first, entries, y_rows = np.tile(first, k), np.tile(entries, (k, 1, 1)), np.tile(y_norm, (k, 1, 1))
+        out = np.broadcast_to(np.tile(held, (k, 1))[:, None], y_rows.shape).copy()
+        scales = np.repeat(np.asarray(input_scales, dtype=float), n_trials)[:, None]
+        w_t = np.asarray(w_outs).transpose(0, 2, 1)
+        r = np.zeros((k * n_trials, self.config["units"]))
         u = out[:, 0]
         clip = self.config["clip"]
         for t in range(n_steps - 1):
             started = (t >= first)[:, None]
-            r = np.where(started, self._step(r, u, input_scale), r)
-            pred = np.clip(self._features(r) @ w_out.T, -clip, clip)
-            u = np.where(entries[:, t + 1], y_norm[:, t + 1], pred)
+            r = np.where(started, self._step(r, u, scales), r)
+            pred = np.matmul(self._features(r).reshape(k, n_trials, -1), w_t).reshape(-1, dim)
+            u = np.where(entries[:, t + 1], y_rows[:, t + 1], np.clip(pred, -clip, clip))
             out[:, t + 1] = np.where(started, u, out[:, t + 1])
-        return out
+        return out.reshape(k, n_trials, n_steps, dim)
 
-    def _readouts(self, u: np.ndarray, noise: float, input_scale: float) -> dict[float, np.ndarray]:
-        """Ridge readouts ``W_out = Y F^T (F F^T + beta I)^-1``, one per ridge ``beta`` of the
-        grid, from teacher forcing on u (N, L, D) plus input noise of std ``noise``."""
+    def _readouts(self, u: np.ndarray, input_scale: float) -> dict[tuple[float, float], np.ndarray]:
+        """Ridge readouts ``W_out = Y F^T (F F^T + beta I)^-1``, one per (training noise,
+        ridge beta) of the grids, from teacher forcing on u (N, L, D) plus input noise of
+        that std; the noise levels drive the reservoir as one batch (one read of the
+        reservoir matrix per step for all of them)."""
         c = self.config
-        rng = np.random.default_rng([c["seed"], int(noise * 1e6)])
-        driven = self._teacher_forced(u + noise * rng.standard_normal(u.shape), input_scale)
-        feats = self._features(driven[:, c["washout"] :]).reshape(-1, self._n_features())
+        noises = c["noise_grid"]
+        noisy = [
+            u + noise * np.random.default_rng([c["seed"], int(noise * 1e6)]).standard_normal(u.shape)
+            for noise in noises
+        ]
+        driven = self._teacher_forced(np.concatenate(noisy), input_scale)
         targets = u[:, c["washout"] + 1 :].reshape(-1, u.shape[-1])
-        gram, cross = feats.T @ feats, feats.T @ targets
-        return {
-            beta: scipy.linalg.solve(gram + beta * np.eye(len(gram)), cross, assume_a="pos").T
-            for beta in c["ridge_grid"]
-        }
+        readouts = {}
+        for j, noise in enumerate(noises):
+            feats = self._features(driven[j * len(u) : (j + 1) * len(u), c["washout"] :])
+            feats = feats.reshape(-1, self._n_features())
+            gram, cross = feats.T @ feats, feats.T @ targets
+            for beta in c["ridge_grid"]:
+                readouts[noise, beta] = scipy.linalg.solve(
+                    gram + beta * np.eye(len(gram)), cross, assume_a="pos"
+                ).T
+        return readouts
 
     def fit(self, data: TrainingData) -> dict[str, Any]:
         c = self.config
@@ -206,8 +226,7 @@ class ESN(Method):
         candidates = {
             (scale, noise, beta): w
             for scale in c["input_scale_grid"]
-            for noise in c["noise_grid"]
-            for beta, w in self._readouts(u, noise, scale).items()
+            for (noise, beta), w in self._readouts(u, scale).items()
         }
         scores: dict[str, float] = {}
         best = next(iter(candidates))
@@ -215,9 +234,15 @@ class ESN(Method):
             val = data.load("val", c["n_val"])
             mask, y_norm = observe_split(val.states, norm, seed=c["seed"])
             truth = norm.normalise_states(val.states)
-            for key, w_out in candidates.items():
-                err = self._closed_loop(mask, np.nan_to_num(y_norm), w_out, key[0]) - truth
-                scores[_candidate_label(key)] = float(np.sqrt(np.mean(err**2)))
+            keys = list(candidates)
+            runs = self._closed_loop(
+                mask,
+                np.nan_to_num(y_norm),
+                np.stack([candidates[key] for key in keys]),
+                np.array([key[0] for key in keys]),
+            )
+            for key, run in zip(keys, runs, strict=True):
+                scores[_candidate_label(key)] = float(np.sqrt(np.mean((run - truth) ** 2)))
             best = min(candidates, key=lambda k: scores[_candidate_label(k)])
         self.input_scale, self.w_out = float(best[0]), candidates[best]
         return {
@@ -248,5 +273,7 @@ class ESN(Method):
         if self.w_out is None:
             raise RuntimeError("esn: call fit (or load) before reconstruct")
         observed = batch.mask[:, :, None] & np.isfinite(batch.y_norm)
-        states = self._closed_loop(observed, np.nan_to_num(batch.y_norm), self.w_out, self.input_scale)
+        (states,) = self._closed_loop(
+            observed, np.nan_to_num(batch.y_norm), self.w_out[None], np.array([self.input_scale])
+        )
         return Reconstruction(states=batch.normalisation.denormalise_states(states))
