@@ -49,6 +49,9 @@ from pidm_bench.scoring import OutputError, check_output, score_trial
 from pidm_bench.systems import SYSTEM_NAMES, get_system
 
 DEFAULT_RETRIES = 1
+# the truth's MLE by (test set sha256, trial): a pool process runs many (method, system)
+# tasks, and the estimate (about 25 ms a trajectory) depends on the frozen states alone
+_MLE_TRUTH: dict[tuple[str, int], float] = {}
 
 
 @dataclass
@@ -161,14 +164,19 @@ class _ConditionRun:
         self.spec, self.host, self.description, self.ts, self.rf = spec, host, description, ts, rf
         self.fit_info, self.base, self.counts = fit_info, base, counts
         self.scale = ts.normalisation.state_scale
-        self._mle_truth: dict[int, float] = {}
 
     def mle_truth(self, i: int) -> float:
-        if i not in self._mle_truth:
-            self._mle_truth[i] = max_lyapunov(
+        """The Rosenstein MLE of trial ``i``'s true trajectory, computed once per process:
+        every method scored on this test set in this process reuses it."""
+        key = (self.ts.sha256, i)
+        if key not in _MLE_TRUTH:
+            mle = max_lyapunov(
                 self.ts.states[i], float(np.diff(self.ts.times[:2])[0]), self.ts.system.lyapunov
             )
-        return self._mle_truth[i]
+            if not self.ts.sha256:  # a test set built in memory has no identity to key it by
+                return mle
+            _MLE_TRUTH[key] = mle
+        return _MLE_TRUTH[key]
 
     def reconstruct(self, indices: list[int]) -> Reconstruction:
         """The method's reconstruction of ``indices``, checked; any failure a MethodFailure."""

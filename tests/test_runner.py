@@ -295,3 +295,33 @@ def test_a_plugins_new_release_or_class_version_reruns_its_trials_and_nothing_el
     assert config_identity(same) == config_identity(released)
     for changed in ({"package_version": "0.2.0"}, {"version": "2"}, {"config": {"epochs": 4}}):
         assert config_identity(replace(released, **changed)) != config_identity(released), changed
+
+
+def test_the_truths_mle_is_computed_once_per_test_set_and_process(results_dir, monkeypatch):
+    """Every method scored on a test set in one process reuses the truth's Rosenstein MLE;
+    the records carry the value the estimator gives on the true states."""
+    from pidm_bench import runner
+    from pidm_bench.data.api import load_test_set
+    from pidm_bench.lyapunov import max_lyapunov
+
+    monkeypatch.setattr(runner, "_MLE_TRUTH", {})
+    calls = []
+
+    def counted(states, dt, settings, windows=1):
+        calls.append(1)
+        return max_lyapunov(states, dt, settings, windows)
+
+    monkeypatch.setattr(runner, "max_lyapunov", counted)
+    run(_spec(results_dir))
+    run(_spec(results_dir, method="cubic-spline"))
+    assert len(calls) == 4  # once per trial, not once per trial and method
+    ts = load_test_set("lorenz63", "id")
+    dt = float(np.diff(ts.times[:2])[0])
+    expected = [max_lyapunov(ts.states[i], dt, ts.system.lyapunov) for i in range(4)]
+    for method in ("linear-interp", "cubic-spline"):
+        got = sorted(
+            (r["trial"], r["metrics"]["mle_truth"])
+            for r in load_records(results_dir)
+            if r["method"] == method
+        )
+        assert [v for _, v in got] == expected
