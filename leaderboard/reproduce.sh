@@ -3,7 +3,7 @@
 # conditions (N = 30), sandboxed, with the reconstructions saved and every model trained
 # anew (--retrain: the fits are part of the cost, and the shipped checkpoints are checked
 # against what this commit trains); the lambda ablation (N = 5 ID, on the networks just
-# trained) alongside the dynamics cards; then the leaderboard, the paper's tables and the
+# trained); the dynamics cards; then the leaderboard beside the paper's tables and the
 # reproduction report, refusing records made from an uncommitted tree. The methods run as
 # one pool of (method, system) tasks on 2 workers, the expensive ones first, so no core
 # idles while any method has a system left (pidm-dp before pure-ai and ddpm-prior, which
@@ -34,11 +34,13 @@ step() {  # step LABEL COMMAND...: run it, time it, remember a failure and go on
   "$@" || failed+=("$label")
   t1=$(now); c1=$(busy_cpu)
   rows+=("$(awk -v l="$label" -v w0="$t0" -v w1="$t1" -v c0="$c0" -v c1="$c1" \
-    'BEGIN { printf "| %-18s | %10.1f | %14.1f |", l, (w1 - w0) / 60, (c1 - c0) / 60 }')")
+    'BEGIN { printf "| %-13s | %10.1f | %14.1f |", l, (w1 - w0) / 60, (c1 - c0) / 60 }')")
 }
 
-both() {  # both COMMAND1 COMMAND2: run two independent commands at once (each fills the
-  # other's idle core at its start and its tail); fails if either failed
+both() {  # both COMMAND1 COMMAND2: run two single-process commands at once, one per core;
+  # fails if either failed. Only for those: four busy processes on the two cores (the
+  # ablation's and the dynamics' two workers each) took 7.0 min where one step after the
+  # other takes 4.7 (measured at 1a9a784)
   bash -c "$1" & local first=$!
   local status=0
   bash -c "$2" || status=1
@@ -48,19 +50,17 @@ both() {  # both COMMAND1 COMMAND2: run two independent commands at once (each f
 
 step methods pidm-bench run --method "$(IFS=,; echo "${methods[*]}")" --system all --split all --trials 30 \
   --profile cpu --results leaderboard/results --sandbox --save-reconstructions --workers 2 --quiet --retrain
-# the ablation samples from the networks just trained; the dynamics cards need only the systems
-step 'ablation, dynamics' both \
-  'pidm-bench ablation --method pidm-dp --lambdas 0,0.5,1,2,5 --system all --split id --trials 5 \
-    --profile cpu --results leaderboard/results --out leaderboard --sandbox --workers 2 --quiet' \
-  'pidm-bench dynamics --out leaderboard --workers 2'
+step ablation pidm-bench ablation --method pidm-dp --lambdas 0,0.5,1,2,5 --system all --split id --trials 5 \
+  --profile cpu --results leaderboard/results --out leaderboard --sandbox --workers 2 --quiet
+step dynamics pidm-bench dynamics --out leaderboard --workers 2
 step render both \
   'pidm-bench leaderboard --results leaderboard/results --out leaderboard --reference pidm-dp --require-clean' \
   'pidm-bench tables --results leaderboard/results --out leaderboard --require-clean \
     && pidm-bench compare-paper --results leaderboard/results --out leaderboard --require-clean'
 
 echo
-echo "| step               | wall (min) | CPU (core-min) |"
-echo "|--------------------|-----------:|---------------:|"
+echo "| step          | wall (min) | CPU (core-min) |"
+echo "|---------------|-----------:|---------------:|"
 printf '%s\n' "${rows[@]}"
 echo
 sed -n '/^| method/,/^$/p' leaderboard/leaderboard_cost.md
