@@ -9,7 +9,7 @@ import json
 from typing import Any
 
 from pidm_bench import shipped
-from pidm_bench.model_cache import fit_name, model_directory
+from pidm_bench.model_cache import INFO_NAME, fit_name, model_directory
 from pidm_bench.registry import get_method
 from pidm_bench.systems import SYSTEM_NAMES, get_system
 
@@ -41,7 +41,7 @@ def export_checkpoints(
         for system in systems:
             method = _method(name, system, profile)
             directory, key = model_directory(method, system)
-            if not (directory / "fit_info.json").is_file():
+            if not (directory / INFO_NAME).is_file():
                 rows.append({"method": name, "system": system, "model_key": key, "exported": "not cached"})
                 continue
             shipped.export(directory, fit_name(method), system)
@@ -87,11 +87,11 @@ def compare_rows(profile: str) -> list[dict[str, Any]]:
             directory, key = model_directory(method, system)
             if not (shipped.checkpoint_dir(fit_name(method), system) / shipped.MANIFEST).is_file():
                 verdict = "nothing shipped"
-            elif not (directory / "fit_info.json").is_file():
+            elif not (directory / INFO_NAME).is_file():
                 verdict = "not cached here (train it with pidm-bench run --retrain)"
             else:
                 differing = shipped.differing_files(directory, fit_name(method), system)
-                info = json.loads((directory / "fit_info.json").read_text())
+                info = json.loads((directory / INFO_NAME).read_text())
                 origin = "restored from it" if info.get("shipped_checkpoint") else "trained here"
                 verdict = f"differs: {', '.join(differing)}" if differing else f"identical ({origin})"
             rows.append({"method": name, "system": system, "model_key": key, "cached model": verdict})

@@ -15,6 +15,7 @@ concurrent.futures executor (local processes, or a Dask cluster's executor).
 
 from __future__ import annotations
 
+import hashlib
 import os
 import sys
 import time
@@ -49,9 +50,10 @@ from pidm_bench.scoring import OutputError, check_output, score_trial
 from pidm_bench.systems import SYSTEM_NAMES, get_system
 
 DEFAULT_RETRIES = 1
-# the truth's MLE by (test set sha256, trial): a pool process runs many (method, system)
-# tasks, and the estimate (about 25 ms a trajectory) depends on the frozen states alone
-_MLE_TRUTH: dict[tuple[str, int], float] = {}
+# the truth's MLE by (system, sample spacing, sha256 of the true states): a pool process
+# scores many methods, and a sweep many protocols, on the same true trajectories, and the
+# estimate (about 25 ms a trajectory) depends on them alone
+_MLE_TRUTH: dict[tuple[str, float, str], float] = {}
 
 
 @dataclass
@@ -167,15 +169,11 @@ class _ConditionRun:
 
     def mle_truth(self, i: int) -> float:
         """The Rosenstein MLE of trial ``i``'s true trajectory, computed once per process:
-        every method scored on this test set in this process reuses it."""
-        key = (self.ts.sha256, i)
+        every method and protocol scored on the same trajectory in this process reuses it."""
+        states, dt = self.ts.states[i], float(np.diff(self.ts.times[:2])[0])
+        key = (self.ts.system.name, dt, hashlib.sha256(np.ascontiguousarray(states).tobytes()).hexdigest())
         if key not in _MLE_TRUTH:
-            mle = max_lyapunov(
-                self.ts.states[i], float(np.diff(self.ts.times[:2])[0]), self.ts.system.lyapunov
-            )
-            if not self.ts.sha256:  # a test set built in memory has no identity to key it by
-                return mle
-            _MLE_TRUTH[key] = mle
+            _MLE_TRUTH[key] = max_lyapunov(states, dt, self.ts.system.lyapunov)
         return _MLE_TRUTH[key]
 
     def reconstruct(self, indices: list[int]) -> Reconstruction:
