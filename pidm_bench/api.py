@@ -31,7 +31,7 @@ from pidm_bench.data.protocols import DEFAULT_PROTOCOL, get_protocol
 from pidm_bench.data.splits import TEST_SPLITS
 from pidm_bench.errors import BenchError, UnknownNameError
 from pidm_bench.interface import DEFAULT_PROFILE, PROFILES, Method
-from pidm_bench.results import DEFAULT_RESULTS, load_records, records_frame
+from pidm_bench.results import DEFAULT_RESULTS, latest, load_records, records_frame
 from pidm_bench.runner import DEFAULT_RETRIES, RunSpec, run_all
 from pidm_bench.systems import SYSTEM_NAMES
 
@@ -180,8 +180,6 @@ def run_spec(
 def results_of(spec: RunSpec) -> pd.DataFrame:
     """The per-trial results of ``spec``'s method on its conditions: the latest attempt of
     each trial of the latest configuration, as the leaderboard counts them."""
-    from pidm_bench.render.aggregate import latest
-
     records = [
         r
         for r in load_records(spec.results_dir, spec.profile, spec.protocol)
@@ -201,7 +199,7 @@ def evaluate(
     trials: int | None = None,
     profile: str = DEFAULT_PROFILE,
     *,
-    workers: int = 1,
+    workers: int | None = None,
     executor: Executor | None = None,
     **options: Any,
 ) -> pd.DataFrame:
@@ -213,10 +211,6 @@ def evaluate(
     method whose training others reuse (pidm-dp before pure-ai and ddpm-prior) first."""
     methods = method if isinstance(method, list) else [method]
     specs = [run_spec(m, systems, splits, trials, profile, **options) for m in methods]
-    if any(spec.method_class is not None for spec in specs) and (workers > 1 or executor is not None):
-        raise BenchError("a method that runs in this process cannot fan out to workers; use workers=1")
-    if workers < 1:
-        raise BenchError(f"workers={workers}: give at least 1")
     counts = run_all(specs, executor=executor, workers=workers)
     frame = pd.concat([results_of(spec) for spec in specs], ignore_index=True)
     frame.attrs["counts"] = counts if isinstance(method, list) else counts[specs[0].name]

@@ -412,7 +412,13 @@ def build_parser() -> argparse.ArgumentParser:
             help=f"attempts after a trial's first failure, this run and reruns (default {DEFAULT_RETRIES})",
         )
         isolation_options(p)
-        p.add_argument("--workers", type=_POSITIVE_INT, default=1, help="systems run in parallel processes")
+        p.add_argument(
+            "--workers",
+            type=_POSITIVE_INT,
+            default=None,
+            help="(method, system) tasks run in parallel processes (default: one per CPU core, "
+            "at most one per task; 1 runs them in this process)",
+        )
         p.add_argument("--executor", choices=["processes", "dask"], default="processes")
         p.add_argument("--scheduler", default=None, help="Dask scheduler address")
         p.add_argument("--quiet", action="store_true", help="no progress bars")

@@ -20,12 +20,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 from filelock import FileLock
 
 from pidm_bench.arrays import json_default
 from pidm_bench.data.protocols import DEFAULT_PROTOCOL
+from pidm_bench.metrics import PAPER_NAN_SCORE
 from pidm_bench.record_schema import validate_record
+
+SCORE = "m.rmse_paper"  # the paper's rule: NaN -> 999, clipped to 1e6
 
 DEFAULT_RESULTS = Path("results")
 
@@ -304,3 +308,17 @@ def records_frame(records: list[dict]) -> pd.DataFrame:
         row["tree_clean"] = tree_clean(r)
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def latest(frame: pd.DataFrame) -> pd.DataFrame:
+    """One row per method, condition and trial: the most recent record (the last attempt
+    of the latest configuration). A trial whose last attempt failed is scored as the
+    paper scores a non-finite result (999): a failure counts against its method in every
+    mean, rank and paired test, never leaves the sample."""
+    if frame.empty:
+        return frame
+    frame = frame.drop_duplicates(["method", "system", "split", "protocol", "trial"], keep="last").copy()
+    if SCORE not in frame:
+        frame[SCORE] = np.nan
+    frame.loc[frame["status"] == "failed", SCORE] = PAPER_NAN_SCORE
+    return frame

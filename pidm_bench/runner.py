@@ -453,29 +453,50 @@ def _init_worker(threads: int) -> None:
     os.environ.setdefault("OMP_NUM_THREADS", str(threads))
 
 
+def default_workers(tasks: int) -> int:
+    """One process per CPU core, and no more than there are tasks to share out."""
+    return max(1, min(os.cpu_count() or 1, tasks))
+
+
 def run(
-    spec: RunSpec, executor: Executor | None = None, workers: int = 1, protocols: list[str] | None = None
+    spec: RunSpec,
+    executor: Executor | None = None,
+    workers: int | None = None,
+    protocols: list[str] | None = None,
 ) -> dict[str, Any]:
     """Run every system of ``spec`` (under each of ``protocols``, if given: see
     ``run_system``): in this process when ``workers`` is 1 and no executor is given,
-    otherwise one task per system on ``executor`` (default: local processes)."""
+    otherwise one task per system on ``executor`` (default: local processes, ``workers``
+    of them, by default ``default_workers``)."""
     return run_all([spec], executor, workers, protocols)[spec.name]
 
 
 def run_all(
     specs: list[RunSpec],
     executor: Executor | None = None,
-    workers: int = 1,
+    workers: int | None = None,
     protocols: list[str] | None = None,
 ) -> dict[str, dict[str, Any]]:
     """Run several specs as one pool of (spec, system) tasks, in the order given, so no
     worker idles while another method still has systems to run (several methods, or the
     variants of an ablation, in one call). Returns the counts by spec name, then system.
     Tasks that share a trained model (variants of one network) wait on the model cache's
-    lock, and the second loads what the first trained: list the variant that trains first."""
+    lock, and the second loads what the first trained: list the variant that trains first.
+    ``workers`` None is ``default_workers`` of the task count: on 2 cores the main job's
+    five systems run two at a time, one thread each, which is the official run's setting
+    (its records are reproduced bit for bit) and, since one sampler gains only 1.2x from
+    a second thread, 1.6x the throughput of one process on both cores."""
     names = [spec.name for spec in specs]
     if len(set(names)) != len(names):
         raise BenchError(f"a method is named twice in {', '.join(names)}; name each once")
+    if any(spec.method_class is not None for spec in specs):
+        if (workers or 1) > 1 or executor is not None:
+            raise BenchError("a method that runs in this process cannot fan out to workers; use workers=1")
+        workers = 1
+    if workers is None:
+        workers = default_workers(sum(len(spec.systems) for spec in specs))
+    if workers < 1:
+        raise BenchError(f"workers={workers}: give at least 1")
     if executor is None and workers <= 1:
         return {spec.name: {s: run_system(spec, s, protocols) for s in spec.systems} for spec in specs}
     own = executor is None

@@ -47,7 +47,7 @@ def sweep(
     method: MethodLike | list[MethodLike],
     grid: str = "all",
     trials: int = DEFAULT_TRIALS,
-    workers: int = 1,
+    workers: int | None = None,
     **options: Any,
 ) -> dict[str, dict[str, Any]]:
     """Run ``method`` under every protocol of ``grid`` on the ID split, one method host per

@@ -136,8 +136,8 @@ def test_a_malformed_protocol_is_one_line_naming_the_form(name):
 def test_the_wins_table_counts_only_methods_not_handed_the_truth():
     import pandas as pd
 
-    from pidm_bench.render.aggregate import SCORE
     from pidm_bench.render.grid import winners, wins_section
+    from pidm_bench.results import SCORE
 
     rows = []
     for protocol, order in (

@@ -25,7 +25,7 @@ from pidm_bench.methods.pidm_dp.diffusion import Schedule, ddpm_step, predict_x0
 from pidm_bench.methods.pidm_dp.guidance import GuidanceLoss, physics_residual, safe_gradient
 from pidm_bench.methods.pidm_dp.method import PIDMDP, DDPMPrior, PureAI
 from pidm_bench.methods.pidm_dp.sampler import GuidedSampler, SamplerSettings
-from pidm_bench.methods.pidm_dp.unet import UNet1D, count_parameters
+from pidm_bench.methods.pidm_dp.unet import UNet1D, count_parameters, halve
 from pidm_bench.systems import get_system
 
 SYSTEM = get_system("lorenz63")
@@ -106,6 +106,18 @@ def test_unet_keeps_the_shape_at_l_1000():
     net = UNet1D(6, widths=(8, 16, 16), time_dim=16, heads=2)
     out = net(torch.randn(2, 6, 1000), torch.tensor([0, 999]))
     assert out.shape == (2, 6, 1000)
+
+
+@pytest.mark.parametrize("length", [1000, 125, 7])
+def test_halving_is_avg_pool_bit_for_bit_values_and_gradients(length):
+    # the shipped checkpoints and the official records were made with F.avg_pool1d
+    x = torch.randn(4, 16, length, generator=torch.Generator().manual_seed(length), requires_grad=True)
+    upstream = torch.randn(4, 16, length // 2, generator=torch.Generator().manual_seed(1))
+    pooled = torch.nn.functional.avg_pool1d(x, 2)
+    (expected,) = torch.autograd.grad(pooled, x, upstream)
+    halved = halve(x)
+    (got,) = torch.autograd.grad(halved, x, upstream)
+    assert torch.equal(halved, pooled) and torch.equal(got, expected)
 
 
 def test_physics_residual_of_truth_is_tiny_against_noise(data: TrainingData):

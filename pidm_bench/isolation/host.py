@@ -46,6 +46,14 @@ from pidm_bench.isolation.worker import error_text
 from pidm_bench.systems import SYSTEM_NAMES
 
 ISOLATIONS = ("process", "sandbox", "in-process")
+# glibc hands a freed block of more than 128 KiB straight back to the kernel, and setting
+# any malloc tunable switches off its adaptive thresholds: so both are set. A torch method
+# frees and reallocates its activations (MBs each) at every layer of every sampler step,
+# and each reallocation faulted its pages in anew: pidm-dp's 16 Lorenz-63 trajectories
+# took 2.2-2.7 s of system time, 0.5 s with blocks up to 32 MiB (glibc's own ceiling for
+# its adaptive threshold) kept in the heap and 256 MiB of free heap kept before trimming.
+# The allocator changes no result. A GLIBC_TUNABLES of the caller's own is left alone.
+WORKER_MALLOC_TUNABLES = "glibc.malloc.mmap_threshold=33554432:glibc.malloc.trim_threshold=268435456"
 # a method whose worker keeps dying is given up on rather than restarted for ever
 MAX_RESTARTS = 20
 
@@ -158,6 +166,7 @@ class WorkerHost:
             DATASETS_ENV: str(self.private),
             CACHE_ENV: str(cache_dir()),
             guard.GUARDED_ENV: os.pathsep.join(map(str, self.hidden)),
+            "GLIBC_TUNABLES": os.environ.get("GLIBC_TUNABLES", WORKER_MALLOC_TUNABLES),
         }
         self.proc = subprocess.Popen(
             argv,

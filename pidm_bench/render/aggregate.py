@@ -8,27 +8,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pidm_bench.metrics import PAPER_NAN_SCORE
-from pidm_bench.results import records_frame
+from pidm_bench.results import SCORE, latest, records_frame
 from pidm_bench.statistics import holm, summarise, wilcoxon_paired
 
-SCORE = "m.rmse_paper"  # the paper's rule: NaN -> 999, clipped to 1e6
 # the interpolation floors: a method above the better of them on a condition is broken there
 FLOORS = ("linear-interp", "cubic-spline")
-
-
-def latest(frame: pd.DataFrame) -> pd.DataFrame:
-    """One row per method, condition and trial: the most recent record (the last attempt
-    of the latest configuration). A trial whose last attempt failed is scored as the
-    paper scores a non-finite result (999): a failure counts against its method in every
-    mean, rank and paired test, never leaves the sample."""
-    if frame.empty:
-        return frame
-    frame = frame.drop_duplicates(["method", "system", "split", "protocol", "trial"], keep="last").copy()
-    if SCORE not in frame:
-        frame[SCORE] = np.nan
-    frame.loc[frame["status"] == "failed", SCORE] = PAPER_NAN_SCORE
-    return frame
 
 
 def condition_stats(records: list[dict], reference: str | None = None) -> pd.DataFrame:

@@ -20,12 +20,12 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
-from pidm_bench.render.aggregate import condition_row, condition_stats, latest, load_cards
+from pidm_bench.render.aggregate import condition_row, condition_stats, load_cards
 from pidm_bench.render.formats import MISSING, Section, fmt, write_document
 from pidm_bench.render.leaderboard import dirty_note
 from pidm_bench.render.verdict import HEADERS as VERDICT_HEADERS
 from pidm_bench.render.verdict import verdict_rows
-from pidm_bench.results import load_records, records_frame
+from pidm_bench.results import latest, load_records, records_frame
 from pidm_bench.statistics import ddof1_std, equivalence_from_summary, summarise
 
 MARGIN = 0.25  # "agrees": within 25% of the published mean, by TOST at level 0.05

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from pidm_bench.render.aggregate import SCORE
+from pidm_bench.results import SCORE
 from pidm_bench.statistics import holm, paired_ratio, wilcoxon_paired
 from pidm_bench.systems import SYSTEM_NAMES
 

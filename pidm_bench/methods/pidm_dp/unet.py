@@ -32,6 +32,15 @@ def _norm(channels: int) -> nn.GroupNorm:
     return nn.GroupNorm(min(GROUPS, channels), channels)
 
 
+def halve(x: torch.Tensor) -> torch.Tensor:
+    """2x average pooling over time (the last dimension; an odd last step is dropped, as
+    ``F.avg_pool1d(x, 2)`` drops it), as (even + odd) * 0.5: the same float operations
+    and so bit for bit the same values and gradients, but on one CPU thread about 4x
+    faster than avg_pool1d's kernel, which took 5% of a sampler step."""
+    even = x[..., : x.shape[-1] - x.shape[-1] % 2 : 2]
+    return (even + x[..., 1::2]) * 0.5
+
+
 class ResBlock1D(nn.Module):
     """conv(k3) -> GroupNorm -> SiLU, plus a per-block projection of the time embedding
     (a learned bias), conv(k3) -> GroupNorm -> SiLU, plus a residual (1x1 conv when the
@@ -123,7 +132,7 @@ class UNet1D(nn.Module):
             for block in stage:
                 h = block(h, emb)
             skips.append(h)
-            h = F.avg_pool1d(h, 2)
+            h = halve(h)
         h = self.mid2(self.attn(self.mid1(h, emb)), emb)
         for stage in self.decoder:
             s = skips.pop()

@@ -21,10 +21,9 @@ import pandas as pd
 
 from pidm_bench.data.splits import TEST_SPLITS
 from pidm_bench.reconstructions import read_reconstructions, reconstructions_dir
-from pidm_bench.render.aggregate import SCORE, latest
 from pidm_bench.render.formats import fmt
 from pidm_bench.render.leaderboard import _method_label
-from pidm_bench.results import Records, load_records, records_frame, results_file
+from pidm_bench.results import SCORE, Records, latest, load_records, records_frame, results_file
 from pidm_bench.statistics import summarise
 from pidm_bench.systems import SYSTEM_NAMES
 

@@ -19,7 +19,7 @@ import pandas as pd
 
 from pidm_bench.data.api import load_test_set
 from pidm_bench.data.store import TestSet
-from pidm_bench.render.aggregate import SCORE, truth_mle
+from pidm_bench.render.aggregate import truth_mle
 from pidm_bench.render.formats import HtmlTable, fmt
 from pidm_bench.render.site import figures
 from pidm_bench.render.site.inputs import SiteInputs, nearest_observation, read_card
@@ -37,6 +37,7 @@ from pidm_bench.render.site.page import (
     write_page,
 )
 from pidm_bench.render.tables import estimators
+from pidm_bench.results import SCORE
 from pidm_bench.systems import System, get_system
 
 # distances to the nearest observation drawn only where this many steps have them
