@@ -21,6 +21,7 @@ import pidm_bench
 from pidm_bench import shipped
 from pidm_bench.errors import BenchError
 from pidm_bench.interface import Method, ObservationBatch, Reconstruction
+from pidm_bench.isolation.host import WORKER_MALLOC_TUNABLES
 from pidm_bench.metrics import rmse
 from pidm_bench.reconstructions import read_reconstructions, reconstructions_dir
 from pidm_bench.results import load_records, results_file
@@ -38,6 +39,17 @@ class MeanOfObservations(Method):
     def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
         mean = np.nanmean(batch.y, axis=1, keepdims=True) + self.config["shift"]
         return Reconstruction(states=np.broadcast_to(mean, batch.y.shape).astype(float))
+
+
+class ReportsItsAllocator(MeanOfObservations):
+    """The same reconstruction, reporting the malloc tunables its worker got."""
+
+    name = "reports-its-allocator"
+
+    def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
+        report = {"glibc_tunables": os.environ.get("GLIBC_TUNABLES")}
+        states = super().reconstruct(batch).states
+        return Reconstruction(states=states, diagnostics=[report] * len(batch))
 
 
 def _evaluate(method, results_dir, **kw):
@@ -66,6 +78,18 @@ def test_evaluate_takes_a_name_a_class_or_an_instance(results_dir):
     assert (shifted["m.rmse"].to_numpy() != by_class["m.rmse"].to_numpy()).all()
     with pytest.raises(BenchError, match="not 42"):
         _evaluate(42, results_dir)
+
+
+@pytest.mark.parametrize("own", [None, "glibc.malloc.arena_max=2"])
+def test_a_worker_keeps_freed_memory_unless_the_caller_tunes_malloc_itself(results_dir, monkeypatch, own):
+    if own is None:
+        monkeypatch.delenv("GLIBC_TUNABLES", raising=False)
+    else:
+        monkeypatch.setenv("GLIBC_TUNABLES", own)
+    frame = _evaluate(ReportsItsAllocator, results_dir, trials=2)
+    assert (frame["isolation"] == "process").all()
+    tunables = {r["diagnostics"]["glibc_tunables"] for r in load_records(results_dir)}
+    assert tunables == {own or WORKER_MALLOC_TUNABLES}
 
 
 def test_a_class_defined_in_a_function_runs_in_process(results_dir):

@@ -12,9 +12,6 @@ import time
 import numpy as np
 import pytest
 
-import pidm_bench
-from pidm_bench.interface import Method, ObservationBatch, Reconstruction
-from pidm_bench.isolation.host import WORKER_MALLOC_TUNABLES
 from pidm_bench.render.leaderboard import write_leaderboard
 from pidm_bench.results import load_records
 from pidm_bench.runner import RunSpec, run
@@ -187,35 +184,6 @@ def test_workers_default_to_one_per_core_and_at_most_one_per_task(monkeypatch):
     assert [runner.default_workers(n) for n in (0, 1, 2, 5)] == [1, 1, 2, 2]
     monkeypatch.setattr(runner.os, "cpu_count", lambda: None)  # unknown: one
     assert runner.default_workers(5) == 1
-
-
-class ReportsItsAllocator(Method):
-    """Holds every observation's trial mean, and reports the malloc tunables its worker got."""
-
-    name = "reports-its-allocator"
-    profiles = {p: {} for p in ("smoke", "cpu", "paper")}
-
-    def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
-        mean = np.nanmean(batch.y, axis=1, keepdims=True)
-        tunables = os.environ.get("GLIBC_TUNABLES")
-        return Reconstruction(
-            states=np.broadcast_to(mean, batch.y.shape).astype(float),
-            diagnostics=[{"glibc_tunables": tunables} for _ in range(len(batch))],
-        )
-
-
-@pytest.mark.parametrize("own", [None, "glibc.malloc.arena_max=2"])
-def test_a_worker_keeps_freed_memory_unless_the_caller_tunes_malloc_itself(results_dir, monkeypatch, own):
-    if own is None:
-        monkeypatch.delenv("GLIBC_TUNABLES", raising=False)
-    else:
-        monkeypatch.setenv("GLIBC_TUNABLES", own)
-    frame = pidm_bench.evaluate(
-        ReportsItsAllocator, "lorenz63", "id", 2, "smoke", results_dir=results_dir, progress=False
-    )
-    assert (frame["isolation"] == "process").all()
-    tunables = {r["diagnostics"]["glibc_tunables"] for r in load_records(results_dir)}
-    assert tunables == {own or WORKER_MALLOC_TUNABLES}
 
 
 def test_methods_share_one_pool_and_a_retrain_trains_a_shared_network_once(
