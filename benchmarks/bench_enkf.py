@@ -14,7 +14,7 @@ Plain script, three jobs:
     python benchmarks/bench_enkf.py sweep --system rabinovich_fabrikant [--substeps 1 2 4 8]
         member resets, lost ensembles and RMSE against RK4 sub-steps on the VALIDATION
         split (climatology from the training split): how the per-system sub-steps of
-        pidm_bench/methods/enkf.py are chosen. Needs the system's training data.
+        methods/enkf.py are chosen. Needs the system's training data.
 """
 
 from __future__ import annotations
@@ -23,14 +23,14 @@ import argparse
 import time
 
 import numpy as np
-
-from pidm_bench.data.normalisation import Normalisation
-from pidm_bench.data.protocols import DEFAULT_PROTOCOL, get_protocol
-from pidm_bench.integrators import rk4_integrate
-from pidm_bench.interface import ObservationBatch
 from pidm_bench.methods.enkf import AugmentedEnKF, EnKF, EnKS
 from pidm_bench.methods.ensemble import Climatology
 from pidm_bench.methods.ensemble.twin import lorenz63_smoother_check, run_twin, sakov2012_lorenz63
+
+from pidm_bench.core.interface import ObservationBatch
+from pidm_bench.data.normalisation import Normalisation
+from pidm_bench.data.protocols import DEFAULT_PROTOCOL, get_protocol
+from pidm_bench.science.integrators import rk4_integrate
 from pidm_bench.systems import SYSTEM_NAMES, System, get_system
 
 L, DT = 1000, 0.05

@@ -18,9 +18,6 @@ from typing import Any
 
 import numpy as np
 import torch
-
-from pidm_bench.cli import parse_overrides
-from pidm_bench.data.normalisation import Normalisation
 from pidm_bench.methods.common.torch_utils import optimiser_step, torch_generator
 from pidm_bench.methods.pidm_dp.config import sampler_settings
 from pidm_bench.methods.pidm_dp.diffusion import Schedule
@@ -29,6 +26,9 @@ from pidm_bench.methods.pidm_dp.method import PIDMDP, build_network
 from pidm_bench.methods.pidm_dp.sampler import GuidedSampler
 from pidm_bench.methods.pidm_dp.training import eps_loss
 from pidm_bench.methods.pidm_dp.unet import count_parameters
+
+from pidm_bench.cli import parse_overrides
+from pidm_bench.data.normalisation import Normalisation
 from pidm_bench.systems import get_system
 
 L = 1000

@@ -17,8 +17,8 @@ import argparse
 import numpy as np
 from tabulate import tabulate
 
-from pidm_bench.batching import make_batch
 from pidm_bench.data.api import load_validation_trials
+from pidm_bench.execution.batching import make_batch
 from pidm_bench.systems import get_system
 from pidm_bench.tuning import fitted_cpu_method
 

@@ -11,7 +11,7 @@ from scipy.integrate import RK45, solve_ivp
 from scipy.integrate._ivp.rk import rk_step
 from tabulate import tabulate
 
-from pidm_bench.integrators import dp5_step, rk4_step
+from pidm_bench.science.integrators import dp5_step, rk4_step
 from pidm_bench.systems import SYSTEMS
 
 RK4_A = np.array([[0, 0, 0, 0], [0.5, 0, 0, 0], [0, 0.5, 0, 0], [0, 0, 1, 0]], float)

@@ -17,8 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from pidm_bench.execution.runner import RunSpec, run
 from pidm_bench.isolation import sandbox
-from pidm_bench.runner import RunSpec, run
 
 
 def timed(spec: RunSpec) -> float:

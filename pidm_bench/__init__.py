@@ -15,7 +15,7 @@ def __getattr__(name: str):
     # ``pidm_bench.evaluate`` without importing the runner for every ``import pidm_bench``
     # (method workers import the package too, and should start fast)
     if name == "evaluate":
-        from pidm_bench.api import evaluate
+        from pidm_bench.execution.api import evaluate
 
         return evaluate
     raise AttributeError(f"module 'pidm_bench' has no attribute {name!r}")

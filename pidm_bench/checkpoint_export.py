@@ -8,9 +8,9 @@ from __future__ import annotations
 import json
 from typing import Any
 
-from pidm_bench import shipped
-from pidm_bench.model_cache import INFO_NAME, fit_name, model_directory
-from pidm_bench.registry import get_method
+from pidm_bench.core.registry import get_method
+from pidm_bench.store import shipped
+from pidm_bench.store.model_cache import INFO_NAME, fit_name, model_directory
 from pidm_bench.systems import SYSTEM_NAMES, get_system
 
 # the official learned methods (and the ensemble filters' climatology), whose cpu-profile

@@ -11,17 +11,17 @@ from pathlib import Path
 from tabulate import tabulate
 
 from pidm_bench import __version__
-from pidm_bench.api import run_spec, writable_dir
 from pidm_bench.checkpoint_export import OFFICIAL_LEARNED
-from pidm_bench.conformance import DEFAULT_TIMEOUT_S
+from pidm_bench.core.errors import BenchError
+from pidm_bench.core.interface import DEFAULT_PROFILE, PROFILES
 from pidm_bench.data.protocols import DEFAULT_PROTOCOL, GRIDS
 from pidm_bench.data.splits import SPLITS
-from pidm_bench.errors import BenchError
-from pidm_bench.interface import DEFAULT_PROFILE, PROFILES
+from pidm_bench.execution.api import run_spec, writable_dir
+from pidm_bench.execution.conformance import DEFAULT_TIMEOUT_S
+from pidm_bench.execution.runner import DEFAULT_RETRIES
 from pidm_bench.isolation.host import ISOLATIONS
 from pidm_bench.render.formats import write_index
-from pidm_bench.results import DEFAULT_RESULTS
-from pidm_bench.runner import DEFAULT_RETRIES
+from pidm_bench.store.results import DEFAULT_RESULTS
 from pidm_bench.systems import SYSTEM_NAMES, get_system
 from pidm_bench.tuning.command import add_tune_parser
 
@@ -116,7 +116,7 @@ def cmd_datasets(args: argparse.Namespace) -> int:
 
 
 def cmd_list(args: argparse.Namespace) -> int:
-    from pidm_bench.registry import PluginError, registry
+    from pidm_bench.core.registry import PluginError, registry
 
     rows = []
     for name, entry in registry().items():
@@ -138,7 +138,7 @@ def cmd_list(args: argparse.Namespace) -> int:
 
 
 def _run_options(args: argparse.Namespace) -> dict:
-    """The ``pidm_bench.api.run_spec`` arguments of a run-like command."""
+    """The ``pidm_bench.execution.api.run_spec`` arguments of a run-like command."""
     return {
         "systems": _names(args.system),
         "splits": _names(args.split),
@@ -174,7 +174,7 @@ def _executor(args: argparse.Namespace):
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from pidm_bench.api import evaluate
+    from pidm_bench.execution.api import evaluate
 
     methods = args.method.split(",")
     options = _run_options(args)
@@ -210,7 +210,7 @@ def _report_methods(by_method: dict[str, dict], where: Path) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from pidm_bench.sweep import sweep
+    from pidm_bench.execution.sweep import sweep
 
     options = {k: v for k, v in _run_options(args).items() if k not in ("splits", "protocol", "trials")}
     methods = args.method.split(",")
@@ -225,15 +225,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_protocols(args: argparse.Namespace) -> int:
-    from pidm_bench.sweep import protocol_rows
+    from pidm_bench.execution.sweep import protocol_rows
 
     print(tabulate(protocol_rows(), headers="keys", tablefmt="github"))
     return 0
 
 
 def cmd_ablation(args: argparse.Namespace) -> int:
+    from pidm_bench.execution.runner import run_all
     from pidm_bench.render.ablation import ablation_label, render_ablation
-    from pidm_bench.runner import run_all
 
     out = writable_dir(Path(args.out), "--out")
     results = Path(args.results) / "ablation"
@@ -293,7 +293,7 @@ def cmd_compare_paper(args: argparse.Namespace) -> int:
 
 
 def cmd_bundle(args: argparse.Namespace) -> int:
-    from pidm_bench.submission import bundle
+    from pidm_bench.store.submission import bundle
 
     out = Path(args.out or f"{args.method}-{args.profile}.pidm-bundle.jsonl.gz")
     path, n = bundle(_results_in(args), args.profile, args.method, out)
@@ -303,7 +303,7 @@ def cmd_bundle(args: argparse.Namespace) -> int:
 
 
 def cmd_merge(args: argparse.Namespace) -> int:
-    from pidm_bench.submission import bundle_problems, merge, read_bundle
+    from pidm_bench.store.submission import bundle_problems, merge, read_bundle
 
     target = writable_dir(Path(args.results), "--results")
     if args.dry_run:
@@ -332,7 +332,7 @@ def cmd_checkpoints(args: argparse.Namespace) -> int:
 
 
 def cmd_dynamics(args: argparse.Namespace) -> int:
-    from pidm_bench.dynamics import write_dynamics_cards
+    from pidm_bench.science.dynamics import write_dynamics_cards
 
     systems = list(SYSTEM_NAMES) if args.system == "all" else args.system.split(",")
     for name in systems:
@@ -343,7 +343,7 @@ def cmd_dynamics(args: argparse.Namespace) -> int:
 
 
 def cmd_check_plugin(args: argparse.Namespace) -> int:
-    from pidm_bench.conformance import check_plugin
+    from pidm_bench.execution.conformance import check_plugin
 
     isolation = "sandbox" if args.sandbox else args.isolation
     problems, notes = check_plugin(args.method, args.system, args.profile, args.timeout, isolation)

@@ -60,7 +60,7 @@ def plugins(plugin_path, monkeypatch):
     command it starts."""
     import os
 
-    from pidm_bench.registry import registry
+    from pidm_bench.core.registry import registry
 
     monkeypatch.syspath_prepend(str(plugin_path))
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(plugin_path), os.environ.get("PYTHONPATH", "")]))

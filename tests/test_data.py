@@ -7,6 +7,7 @@ import pandas as pd
 import pytest
 import torch
 
+from pidm_bench.core.errors import DatasetError, UnknownNameError
 from pidm_bench.data import build as build_mod
 from pidm_bench.data.api import DataHashWarning, load_test_set, load_training_set, load_validation_trials
 from pidm_bench.data.cache import trajectory_hash
@@ -15,7 +16,6 @@ from pidm_bench.data.manifest import load_manifest, save_manifest
 from pidm_bench.data.normalisation import Normalisation
 from pidm_bench.data.protocols import get_protocol
 from pidm_bench.data.store import read_test_set
-from pidm_bench.errors import DatasetError, UnknownNameError
 from pidm_bench.systems import SYSTEM_NAMES, get_system
 
 

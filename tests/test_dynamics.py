@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import torch
 
-from pidm_bench import dynamics
 from pidm_bench.data.api import load_test_set
-from pidm_bench.dynamics import (
+from pidm_bench.science import dynamics
+from pidm_bench.science.dynamics import (
     SpectrumSettings,
     canonical_starts,
     flow_jacobian,
@@ -19,7 +19,7 @@ from pidm_bench.dynamics import (
     regime,
     write_dynamics_cards,
 )
-from pidm_bench.integrators import dp5_step
+from pidm_bench.science.integrators import dp5_step
 from pidm_bench.systems import get_system
 
 LORENZ = get_system("lorenz63")

@@ -13,12 +13,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
-
-from pidm_bench.batching import make_batch, make_training_data
-from pidm_bench.data.api import load_validation_trials
-from pidm_bench.data.normalisation import Normalisation
-from pidm_bench.integrators import rk4_integrate
-from pidm_bench.interface import ObservationBatch, TrainingData
 from pidm_bench.methods.enkf import AugmentedEnKF, AugmentedEnKS, EnKF, EnKS
 from pidm_bench.methods.ensemble import (
     Climatology,
@@ -29,8 +23,14 @@ from pidm_bench.methods.ensemble import (
     run_filter,
 )
 from pidm_bench.methods.ensemble.twin import lorenz63_smoother_check, run_twin, sakov2012_lorenz63
-from pidm_bench.metrics import mape
-from pidm_bench.registry import get_method
+
+from pidm_bench.core.interface import ObservationBatch, TrainingData
+from pidm_bench.core.registry import get_method
+from pidm_bench.data.api import load_validation_trials
+from pidm_bench.data.normalisation import Normalisation
+from pidm_bench.execution.batching import make_batch, make_training_data
+from pidm_bench.science.integrators import rk4_integrate
+from pidm_bench.science.metrics import mape
 from pidm_bench.systems import SYSTEM_NAMES, get_system
 from pidm_bench.tuning import rmse_per_trial
 

@@ -14,7 +14,7 @@ from scipy.integrate import solve_ivp
 from pidm_bench.data.api import load_test_set
 from pidm_bench.data.paths import datasets_dir
 from pidm_bench.data.protocols import GRIDS, get_protocol
-from pidm_bench.results import load_records
+from pidm_bench.store.results import load_records
 from pidm_bench.systems import get_system
 
 
@@ -72,7 +72,7 @@ def test_derived_observations_are_frozen_by_their_committed_hash(tmp_path, monke
 
 
 def _sweep(results_dir, method, grid, **kw):
-    from pidm_bench.sweep import sweep
+    from pidm_bench.execution.sweep import sweep
 
     return sweep(
         method,
@@ -127,7 +127,7 @@ def test_a_sweep_resumes_keeps_protocols_apart_and_stays_out_of_the_leaderboard(
 
 @pytest.mark.parametrize("name", ["obs10", "obs0-noise05", "obs10-noise05-sideways"])
 def test_a_malformed_protocol_is_one_line_naming_the_form(name):
-    from pidm_bench.errors import UnknownNameError
+    from pidm_bench.core.errors import UnknownNameError
 
     with pytest.raises(UnknownNameError, match=r"obs\{1..100\}-noise\{NN\}\[-partial\|-irregular\]"):
         get_protocol(name)
@@ -137,7 +137,7 @@ def test_the_wins_table_counts_only_methods_not_handed_the_truth():
     import pandas as pd
 
     from pidm_bench.render.grid import winners, wins_section
-    from pidm_bench.results import SCORE
+    from pidm_bench.store.results import SCORE
 
     rows = []
     for protocol, order in (

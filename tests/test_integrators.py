@@ -7,7 +7,7 @@ import torch
 from scipy.integrate import RK45, solve_ivp
 from scipy.integrate._ivp.rk import rk_step as scipy_rk_step
 
-from pidm_bench.integrators import dp5_step, rk4_step
+from pidm_bench.science.integrators import dp5_step, rk4_step
 from pidm_bench.systems import SYSTEM_NAMES, get_system
 
 RK4_A = np.array([[0, 0, 0, 0], [0.5, 0, 0, 0], [0, 0.5, 0, 0], [0, 0, 1, 0]], float)

@@ -19,20 +19,20 @@ import numpy as np
 import pytest
 
 from pidm_bench.cli import main
+from pidm_bench.core.errors import DatasetError
 from pidm_bench.data.api import load_test_set
 from pidm_bench.data.manifest import load_manifest, manifest_path
 from pidm_bench.data.paths import datasets_dir
-from pidm_bench.errors import DatasetError
+from pidm_bench.execution.runner import RunSpec, run
 from pidm_bench.isolation import sandbox
 from pidm_bench.render.aggregate import condition_stats
 from pidm_bench.render.leaderboard import write_leaderboard
-from pidm_bench.results import (
+from pidm_bench.store.results import (
     InvalidRecordWarning,
     TornLineWarning,
     load_records,
     results_file,
 )
-from pidm_bench.runner import RunSpec, run
 
 needs_bwrap = pytest.mark.skipif(not sandbox.probe()[0], reason="bubblewrap does not run here")
 
@@ -316,7 +316,7 @@ def test_bad_records_are_named_counted_and_left_out_never_a_crash(results_dir, t
 
 
 def test_duplicated_records_are_counted_once_with_a_warning(results_dir):
-    from pidm_bench.results import DuplicateRecordWarning
+    from pidm_bench.store.results import DuplicateRecordWarning
 
     run(_spec(results_dir, "linear-interp", trials=2))
     path = results_file(results_dir, "smoke", "linear-interp", "lorenz63", "id")
@@ -327,8 +327,8 @@ def test_duplicated_records_are_counted_once_with_a_warning(results_dir):
 
 
 def test_a_cut_model_cache_entry_is_named_and_refitted(results_dir):
-    from pidm_bench.model_cache import ModelCacheWarning, model_directory
-    from pidm_bench.registry import get_method
+    from pidm_bench.core.registry import get_method
+    from pidm_bench.store.model_cache import ModelCacheWarning, model_directory
     from pidm_bench.systems import get_system
 
     run(_spec(results_dir, "enkf", trials=1))
@@ -338,7 +338,7 @@ def test_a_cut_model_cache_entry_is_named_and_refitted(results_dir):
     info = directory / "fit_info.json"
     info.write_text(info.read_text()[:20])
     with pytest.warns(ModelCacheWarning, match=str(info)):
-        from pidm_bench.model_cache import fit_or_load
+        from pidm_bench.store.model_cache import fit_or_load
 
         assert fit_or_load(method, "lorenz63", progress=False)["cached"] is False
     assert json.loads(info.read_text())["model_key"]
@@ -375,8 +375,8 @@ def test_an_edited_normalisation_is_caught_by_verify_and_every_load(datasets_cop
 
 
 def test_the_model_cache_key_covers_the_normalisation():
-    from pidm_bench.model_cache import model_identity
-    from pidm_bench.registry import get_method
+    from pidm_bench.core.registry import get_method
+    from pidm_bench.store.model_cache import model_identity
     from pidm_bench.systems import get_system
 
     cls = get_method("enkf")

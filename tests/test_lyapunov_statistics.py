@@ -5,8 +5,8 @@ import pytest
 from scipy import stats
 from scipy.integrate import solve_ivp
 
-from pidm_bench.lyapunov import max_lyapunov
-from pidm_bench.statistics import holm, summarise, welch_from_summary, wilcoxon_paired
+from pidm_bench.science.lyapunov import max_lyapunov
+from pidm_bench.science.statistics import holm, summarise, welch_from_summary, wilcoxon_paired
 from pidm_bench.systems import get_system
 
 
@@ -52,7 +52,7 @@ def test_three_window_mean_is_the_mean_of_the_window_estimates_and_too_short_win
 
 
 def test_a_spacing_other_than_the_settings_warns():
-    from pidm_bench.lyapunov import LyapunovSpacingWarning
+    from pidm_bench.science.lyapunov import LyapunovSpacingWarning
 
     system, x = _lorenz(get_system("lorenz63").canonical_params, 1000)
     with pytest.warns(LyapunovSpacingWarning, match="dt = 0.0500294"):
@@ -102,7 +102,7 @@ def test_welch_from_summary_is_scipys_welch_test_on_the_samples():
 def test_tost_and_the_ratio_ci_agree_with_statsmodels_and_the_delta_method():
     from statsmodels.stats.weightstats import ttost_ind
 
-    from pidm_bench.statistics import ddof1_std, equivalence_from_summary, paired_ratio
+    from pidm_bench.science.statistics import ddof1_std, equivalence_from_summary, paired_ratio
 
     rng = np.random.default_rng(1)
     a, b = rng.normal(4.3, 1.0, 30), rng.normal(4.0, 1.4, 12)

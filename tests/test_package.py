@@ -18,13 +18,13 @@ import numpy as np
 import pytest
 
 import pidm_bench
-from pidm_bench import shipped
-from pidm_bench.errors import BenchError
-from pidm_bench.interface import Method, ObservationBatch, Reconstruction
+from pidm_bench.core.errors import BenchError
+from pidm_bench.core.interface import Method, ObservationBatch, Reconstruction
 from pidm_bench.isolation.host import WORKER_MALLOC_TUNABLES
-from pidm_bench.metrics import rmse
-from pidm_bench.reconstructions import read_reconstructions, reconstructions_dir
-from pidm_bench.results import load_records, results_file
+from pidm_bench.science.metrics import rmse
+from pidm_bench.store import shipped
+from pidm_bench.store.reconstructions import read_reconstructions, reconstructions_dir
+from pidm_bench.store.results import load_records, results_file
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -119,8 +119,8 @@ def test_saved_reconstructions_are_what_was_scored(results_dir):
 def test_a_shipped_checkpoint_is_used_refused_when_it_does_not_match_and_ignored_by_retrain(
     results_dir, tmp_path, monkeypatch
 ):
-    from pidm_bench.model_cache import fit_or_load, model_directory
-    from pidm_bench.registry import get_method
+    from pidm_bench.core.registry import get_method
+    from pidm_bench.store.model_cache import fit_or_load, model_directory
     from pidm_bench.systems import get_system
 
     system = get_system("rossler")

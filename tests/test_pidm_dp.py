@@ -10,15 +10,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-
-from pidm_bench.batching import method_seed
-from pidm_bench.data.api import TrainingSet
-from pidm_bench.data.cache import trajectories
-from pidm_bench.data.generate import GeneratorSettings
-from pidm_bench.data.normalisation import Normalisation
-from pidm_bench.data.protocols import get_protocol
-from pidm_bench.data.splits import get_split
-from pidm_bench.interface import ObservationBatch, TrainingData
 from pidm_bench.methods.common.torch_utils import torch_generator
 from pidm_bench.methods.pidm_dp.config import PAPER_CODE, TRAINING_KEYS, sampler_settings
 from pidm_bench.methods.pidm_dp.diffusion import Schedule, ddpm_step, predict_x0, strided_step, strided_steps
@@ -26,6 +17,15 @@ from pidm_bench.methods.pidm_dp.guidance import GuidanceLoss, physics_residual, 
 from pidm_bench.methods.pidm_dp.method import PIDMDP, DDPMPrior, PureAI
 from pidm_bench.methods.pidm_dp.sampler import GuidedSampler, SamplerSettings
 from pidm_bench.methods.pidm_dp.unet import UNet1D, count_parameters, halve
+
+from pidm_bench.core.interface import ObservationBatch, TrainingData
+from pidm_bench.data.api import TrainingSet
+from pidm_bench.data.cache import trajectories
+from pidm_bench.data.generate import GeneratorSettings
+from pidm_bench.data.normalisation import Normalisation
+from pidm_bench.data.protocols import get_protocol
+from pidm_bench.data.splits import get_split
+from pidm_bench.execution.batching import method_seed
 from pidm_bench.systems import get_system
 
 SYSTEM = get_system("lorenz63")
@@ -277,8 +277,8 @@ def test_the_first_width_covers_every_channel(profile):
 def test_a_quiet_run_silences_the_samplers_own_progress_bar(capfd, tmp_path, monkeypatch):
     """The cpu profile's sampler shows a bar; a run under --quiet hands the method
     progress=False and the bar is gone, without changing the configuration's identity."""
-    from pidm_bench.batching import make_batch
     from pidm_bench.data.api import load_test_set
+    from pidm_bench.execution.batching import make_batch
     from pidm_bench.isolation.session import LoadRequest, MethodSession
 
     monkeypatch.setenv("PIDM_BENCH_CACHE", str(tmp_path / "cache"))  # the shipped checkpoint loads

@@ -4,8 +4,8 @@ import sys
 
 import pytest
 
-from pidm_bench import registry as reg
-from pidm_bench.errors import UnknownNameError
+from pidm_bench.core import registry as reg
+from pidm_bench.core.errors import UnknownNameError
 
 
 @pytest.fixture

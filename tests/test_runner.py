@@ -12,9 +12,9 @@ import time
 import numpy as np
 import pytest
 
+from pidm_bench.execution.runner import RunSpec, run
 from pidm_bench.render.leaderboard import write_leaderboard
-from pidm_bench.results import load_records
-from pidm_bench.runner import RunSpec, run
+from pidm_bench.store.results import load_records
 
 
 def _spec(results_dir, method="linear-interp", **kw):
@@ -47,7 +47,7 @@ def test_records_carry_metrics_and_provenance_and_reruns_skip(results_dir):
 
 
 def test_records_on_other_test_data_are_rerun_and_left_out(results_dir):
-    from pidm_bench.results import StaleResultWarning, read_records, results_file
+    from pidm_bench.store.results import StaleResultWarning, read_records, results_file
 
     run(_spec(results_dir))
     path = results_file(results_dir, "smoke", "linear-interp", "lorenz63", "id")
@@ -178,7 +178,7 @@ def test_systems_fan_out_to_local_processes(results_dir):
 
 
 def test_workers_default_to_one_per_core_and_at_most_one_per_task(monkeypatch):
-    from pidm_bench import runner
+    from pidm_bench.execution import runner
 
     monkeypatch.setattr(runner.os, "cpu_count", lambda: 2)
     assert [runner.default_workers(n) for n in (0, 1, 2, 5)] == [1, 1, 2, 2]
@@ -235,7 +235,7 @@ def test_a_plugin_that_does_not_import_fails_its_trials_and_is_shown(results_dir
 
 def test_paired_p_values_are_holm_adjusted_within_a_condition(results_dir):
     from pidm_bench.render.aggregate import condition_stats
-    from pidm_bench.statistics import holm
+    from pidm_bench.science.statistics import holm
 
     for method in ("linear-interp", "cubic-spline", "enkf"):
         run(_spec(results_dir, method=method))
@@ -251,10 +251,11 @@ def test_paired_p_values_are_holm_adjusted_within_a_condition(results_dir):
 def test_a_whole_number_override_of_a_float_setting_names_the_profiles_configuration():
     """``--set dropout=0`` parses to the integer 0; the run must still hash (and reuse the
     cached model of) the profile's ``0.0``, while a real change hashes differently."""
-    from pidm_bench.cli import parse_overrides
-    from pidm_bench.errors import ConfigError
     from pidm_bench.methods.csdi import CSDI
-    from pidm_bench.provenance import config_hash
+
+    from pidm_bench.cli import parse_overrides
+    from pidm_bench.core.errors import ConfigError
+    from pidm_bench.store.provenance import config_hash
     from pidm_bench.systems import get_system
 
     system = get_system("rossler")
@@ -271,7 +272,7 @@ def test_a_whole_number_override_of_a_float_setting_names_the_profiles_configura
 
 
 def test_a_tree_is_dirty_for_its_code_but_not_for_the_official_records_it_appends(tmp_path):
-    from pidm_bench.provenance import RESULTS_IN_TREE, git_commit
+    from pidm_bench.store.provenance import RESULTS_IN_TREE, git_commit
 
     def git(*args: str) -> None:
         subprocess.run(["git", *args], cwd=tmp_path, check=True, capture_output=True)
@@ -294,8 +295,8 @@ def test_a_tree_is_dirty_for_its_code_but_not_for_the_official_records_it_append
 def test_a_plugins_new_release_or_class_version_reruns_its_trials_and_nothing_else_does():
     from dataclasses import replace
 
+    from pidm_bench.execution.runner import config_identity
     from pidm_bench.isolation.session import MethodDescription
-    from pidm_bench.runner import config_identity
 
     released = MethodDescription(
         "m", "pkg:M", "1", {}, {"epochs": 3}, ["cpu"], "pidm-bench-example-plugin", "0.1.0"
@@ -309,9 +310,9 @@ def test_a_plugins_new_release_or_class_version_reruns_its_trials_and_nothing_el
 def test_the_truths_mle_is_computed_once_per_test_set_and_process(results_dir, monkeypatch):
     """Every method scored on a test set in one process reuses the truth's Rosenstein MLE;
     the records carry the value the estimator gives on the true states."""
-    from pidm_bench import runner
     from pidm_bench.data.api import load_test_set
-    from pidm_bench.lyapunov import max_lyapunov
+    from pidm_bench.execution import runner
+    from pidm_bench.science.lyapunov import max_lyapunov
 
     monkeypatch.setattr(runner, "_MLE_TRUTH", {})
     calls = []

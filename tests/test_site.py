@@ -25,7 +25,7 @@ from urllib.parse import unquote, urlparse
 import pytest
 
 import pidm_bench
-from pidm_bench.errors import BenchError
+from pidm_bench.core.errors import BenchError
 from pidm_bench.render.formats import cell_number, write_index, write_table
 from pidm_bench.render.leaderboard import write_leaderboard
 from pidm_bench.render.reproduction import write_reproduction

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from pidm_bench.errors import UnknownNameError
+from pidm_bench.core.errors import UnknownNameError
 from pidm_bench.systems import SYSTEM_NAMES, SYSTEMS, get_system
 
 

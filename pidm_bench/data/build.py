@@ -13,6 +13,7 @@ import numpy as np
 import scipy
 
 from pidm_bench import __version__
+from pidm_bench.core.errors import DatasetError
 from pidm_bench.data.cache import combined_hash, trajectories, trajectory_hash
 from pidm_bench.data.generate import GeneratorSettings, Trajectory
 from pidm_bench.data.manifest import load_manifest, manifest_path, manifest_problems, save_manifest
@@ -21,7 +22,6 @@ from pidm_bench.data.paths import datasets_dir, restore_hint, test_file_name
 from pidm_bench.data.protocols import DEFAULT_PROTOCOL, Protocol, get_protocol
 from pidm_bench.data.splits import SPLITS, TEST_SPLITS, TRAINING_SPLITS
 from pidm_bench.data.store import TestSet, read_metadata, sha256_file, write_test_set
-from pidm_bench.errors import DatasetError
 from pidm_bench.systems import SYSTEM_NAMES, get_system
 
 
@@ -77,7 +77,7 @@ _OFF_GRID_SUBSTEPS = 20
 def _observe_off_grid(ts: TestSet, protocol: Protocol) -> None:
     """Fill ``ts.obs_*``: each trial's Poisson observation times, the truth there (integrated
     from the preceding frozen sample), and the noisy observations of it."""
-    from pidm_bench.integrators import dp5_step
+    from pidm_bench.science.integrators import dp5_step
 
     dt = float(ts.times[1] - ts.times[0])
     drawn = []

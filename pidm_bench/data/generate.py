@@ -161,7 +161,7 @@ def generate_trajectory(
         if states is not None:
             return Trajectory(states, params, x0, classify_regime(states), redraws)
         redraws[reason] += 1
-    from pidm_bench.errors import DatasetError
+    from pidm_bench.core.errors import DatasetError
 
     raise DatasetError(
         f"{system.name} {split} trajectory {index}: {MAX_ATTEMPTS} draws rejected "

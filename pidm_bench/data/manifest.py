@@ -18,8 +18,8 @@ import re
 from pathlib import Path
 from typing import Any
 
+from pidm_bench.core.errors import DatasetError
 from pidm_bench.data.paths import datasets_dir, restore_hint
-from pidm_bench.errors import DatasetError
 
 MANIFEST_NAME = "manifest.json"
 HASHED_SECTIONS = ("normalisation", "files", "splits")

@@ -3,19 +3,34 @@
 from __future__ import annotations
 
 import os
+from functools import cache
+from importlib.util import find_spec
 from pathlib import Path
 
-# the frozen test sets ship inside the package, so an installed wheel works from any folder
-PACKAGE_DATASETS = Path(__file__).resolve().parents[1] / "datasets"
 DATASETS_ENV = "PIDM_BENCH_DATASETS"
 CACHE_ENV = "PIDM_BENCH_CACHE"
+
+
+@cache
+def package_datasets() -> Path:
+    """The frozen test sets shipped with the package: ``datasets/`` in a checkout, installed
+    as ``pidm_bench.datasets``, so an installed wheel works from any folder. Found by the
+    import system rather than by a path relative to this file, since the two folders are
+    apart in a checkout; looked up on first use, since a sandboxed worker has no view of it."""
+    spec = find_spec("pidm_bench.datasets")
+    if spec is None or not spec.submodule_search_locations:
+        raise FileNotFoundError(
+            f"the package's frozen datasets (pidm_bench.datasets) are not installed; reinstall "
+            f"pidm-bench or set {DATASETS_ENV} to a folder holding the frozen files"
+        )
+    return Path(next(iter(spec.submodule_search_locations))).resolve()
 
 
 def datasets_dir() -> Path:
     """The folder of the frozen test sets and their manifest: ``$PIDM_BENCH_DATASETS``, else
     the copy inside the installed package (``pidm_bench/datasets``)."""
     env = os.environ.get(DATASETS_ENV)
-    return Path(env) if env else PACKAGE_DATASETS
+    return Path(env) if env else package_datasets()
 
 
 def cache_dir() -> Path:
@@ -47,4 +62,4 @@ def restore_hint(path: Path) -> str:
 def datasets_source() -> str:
     """Where the datasets come from, for error messages."""
     env = os.environ.get(DATASETS_ENV)
-    return f"{DATASETS_ENV}={env}" if env else f"the package's {PACKAGE_DATASETS}"
+    return f"{DATASETS_ENV}={env}" if env else f"the package's {package_datasets()}"

@@ -27,8 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pidm_bench.core.errors import UnknownNameError
 from pidm_bench.data.normalisation import Normalisation
-from pidm_bench.errors import UnknownNameError
 
 DEFAULT_PROTOCOL = "obs10-noise05"
 _PATTERN = re.compile(r"^obs(\d{1,3})-noise(\d{2,3})(?:-(partial|irregular))?$")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from pidm_bench.errors import UnknownNameError
+from pidm_bench.core.errors import UnknownNameError
 
 
 @dataclass(frozen=True)

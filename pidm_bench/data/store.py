@@ -19,9 +19,9 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from pidm_bench.core.errors import DatasetError
 from pidm_bench.data.normalisation import Normalisation
 from pidm_bench.data.paths import restore_hint
-from pidm_bench.errors import DatasetError
 from pidm_bench.systems import System, get_system
 
 METADATA_KEY = b"pidm_bench"

@@ -27,11 +27,11 @@ from typing import Any
 
 import numpy as np
 
+from pidm_bench.core.errors import BenchError, ConfigError
+from pidm_bench.core.interface import Method, ObservationBatch, Reconstruction
 from pidm_bench.data.manifest import manifest_path
 from pidm_bench.data.paths import CACHE_ENV, DATASETS_ENV, cache_dir, datasets_dir
 from pidm_bench.data.splits import SPLITS, TEST_SPLITS
-from pidm_bench.errors import BenchError, ConfigError
-from pidm_bench.interface import Method, ObservationBatch, Reconstruction
 from pidm_bench.isolation import guard, sandbox
 from pidm_bench.isolation.lifetime import die_with_parent
 from pidm_bench.isolation.session import (

@@ -12,7 +12,7 @@ import subprocess
 from functools import cache
 from pathlib import Path
 
-from pidm_bench.errors import BenchError
+from pidm_bench.core.errors import BenchError
 
 INSTALL_HINT = "install bubblewrap (Debian/Ubuntu: apt-get install bubblewrap) or run without --sandbox"
 

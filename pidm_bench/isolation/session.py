@@ -20,10 +20,10 @@ from typing import Any
 
 import numpy as np
 
+from pidm_bench.core.interface import Capabilities, Method, ObservationBatch, Reconstruction
+from pidm_bench.core.registry import PluginError, get_entry
 from pidm_bench.data.normalisation import Normalisation
-from pidm_bench.interface import Capabilities, Method, ObservationBatch, Reconstruction
-from pidm_bench.model_cache import fit_or_load
-from pidm_bench.registry import PluginError, get_entry
+from pidm_bench.store.model_cache import fit_or_load
 from pidm_bench.systems import System, get_system
 
 
@@ -87,7 +87,7 @@ def _resolve(method: str) -> tuple[type[Method], str, str]:
     except Exception as exc:  # a plugin's import can fail in any way
         raise PluginError(f"method class {method} does not import: {type(exc).__name__}: {exc}") from exc
     if not (isinstance(obj, type) and issubclass(obj, Method)):
-        raise PluginError(f"{method} is not a pidm_bench.interface.Method subclass")
+        raise PluginError(f"{method} is not a pidm_bench.core.interface.Method subclass")
     from importlib.metadata import packages_distributions, version
 
     dists = packages_distributions().get(module_name.split(".")[0], [])

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from pidm_bench.arrays import json_default
+from pidm_bench.core.arrays import json_default
 
 _LENGTH = struct.Struct(">Q")
 # a frame larger than this is a broken or hostile sender, not an answer to read

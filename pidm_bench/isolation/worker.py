@@ -40,7 +40,7 @@ class Server:
         self.hits = hits
 
     def handle(self, header: dict[str, Any], arrays: dict) -> tuple[dict[str, Any], dict]:
-        from pidm_bench.errors import ConfigError, UnknownNameError
+        from pidm_bench.core.errors import ConfigError, UnknownNameError
         from pidm_bench.isolation import session as s
 
         op = header.get("op")

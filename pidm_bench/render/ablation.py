@@ -7,7 +7,7 @@ from pathlib import Path
 
 from pidm_bench.render.aggregate import condition_row, condition_stats
 from pidm_bench.render.formats import MISSING, fmt, write_table
-from pidm_bench.results import load_records
+from pidm_bench.store.results import load_records
 from pidm_bench.systems import SYSTEM_NAMES
 
 

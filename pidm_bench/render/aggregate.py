@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pidm_bench.results import SCORE, latest, records_frame
-from pidm_bench.statistics import holm, summarise, wilcoxon_paired
+from pidm_bench.science.statistics import holm, summarise, wilcoxon_paired
+from pidm_bench.store.results import SCORE, latest, records_frame
 
 # the interpolation floors: a method above the better of them on a condition is broken there
 FLOORS = ("linear-interp", "cubic-spline")

@@ -18,8 +18,8 @@ import pandas as pd
 
 from pidm_bench.data.protocols import GRIDS, get_protocol
 from pidm_bench.render.formats import MISSING, Section, mean_std, write_document
-from pidm_bench.results import SCORE, latest, load_records, records_frame
-from pidm_bench.statistics import wilcoxon_paired
+from pidm_bench.science.statistics import wilcoxon_paired
+from pidm_bench.store.results import SCORE, latest, load_records, records_frame
 from pidm_bench.systems import SYSTEM_NAMES
 
 TRIALS = 10

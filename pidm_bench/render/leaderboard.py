@@ -7,11 +7,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pidm_bench.errors import BenchError
+from pidm_bench.core.errors import BenchError
 from pidm_bench.render.aggregate import condition_stats
 from pidm_bench.render.formats import MISSING, fmt, mean_std, write_table
-from pidm_bench.results import Records, load_records, tree_clean
-from pidm_bench.statistics import significance_label
+from pidm_bench.science.statistics import significance_label
+from pidm_bench.store.results import Records, load_records, tree_clean
 from pidm_bench.systems import SYSTEM_NAMES
 
 ORACLE_MARK = " †"

@@ -25,8 +25,8 @@ from pidm_bench.render.formats import MISSING, Section, fmt, write_document
 from pidm_bench.render.leaderboard import dirty_note
 from pidm_bench.render.verdict import HEADERS as VERDICT_HEADERS
 from pidm_bench.render.verdict import verdict_rows
-from pidm_bench.results import latest, load_records, records_frame
-from pidm_bench.statistics import ddof1_std, equivalence_from_summary, summarise
+from pidm_bench.science.statistics import ddof1_std, equivalence_from_summary, summarise
+from pidm_bench.store.results import latest, load_records, records_frame
 
 MARGIN = 0.25  # "agrees": within 25% of the published mean, by TOST at level 0.05
 

@@ -21,8 +21,8 @@ from pidm_bench.render.aggregate import (
 )
 from pidm_bench.render.formats import MISSING, fmt, mean_std, write_table
 from pidm_bench.render.leaderboard import dirty_note
-from pidm_bench.results import load_records, records_frame
-from pidm_bench.statistics import significance_label, summarise
+from pidm_bench.science.statistics import significance_label, summarise
+from pidm_bench.store.results import load_records, records_frame
 from pidm_bench.systems import SYSTEM_NAMES, get_system
 
 GRAND = ["pidm-dp", "pure-ai", "ddpm-prior", "enkf", "enkf-aug", "enks", "enks-aug"]

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from pidm_bench.results import SCORE
-from pidm_bench.statistics import holm, paired_ratio, wilcoxon_paired
+from pidm_bench.science.statistics import holm, paired_ratio, wilcoxon_paired
+from pidm_bench.store.results import SCORE
 from pidm_bench.systems import SYSTEM_NAMES
 
 HOLDS, FAILS, UNKNOWN = "holds", "does not hold", "cannot tell"
@@ -251,7 +251,7 @@ def claim_any_positive_weight(ablation: pd.DataFrame, method: str = "pidm-dp") -
 
 
 def claim_system_identification(frame: pd.DataFrame) -> Claim:
-    from pidm_bench.statistics import summarise
+    from pidm_bench.science.statistics import summarise
 
     g = frame[(frame.method == "pidm-dp") & (frame.system == "lorenz63") & (frame.split == "id")]
     if g.empty or "m.mape.rho" not in g:

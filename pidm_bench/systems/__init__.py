@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from pidm_bench.errors import UnknownNameError
+from pidm_bench.core.errors import UnknownNameError
 from pidm_bench.systems import hyper5d, lorenz63, lorenz96, rabinovich_fabrikant, rossler
 from pidm_bench.systems.base import LyapunovSettings, SolverSettings, System
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from pidm_bench.arrays import stack_last
+from pidm_bench.core.arrays import stack_last
 from pidm_bench.systems.base import LyapunovSettings, SolverSettings, System
 
 

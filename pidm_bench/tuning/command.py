@@ -7,7 +7,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from pidm_bench.interface import PROFILES
+from pidm_bench.core.interface import PROFILES
 
 DEFAULT_OUT = Path("leaderboard") / "tuning"
 

@@ -10,13 +10,13 @@ import json
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from pidm_bench.errors import ConfigError
+from pidm_bench.core.errors import ConfigError
 from pidm_bench.systems import System
 
 if TYPE_CHECKING:
     import optuna
 
-    from pidm_bench.interface import Method
+    from pidm_bench.core.interface import Method
 
 
 @dataclass(frozen=True)

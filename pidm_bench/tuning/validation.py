@@ -9,10 +9,10 @@ from typing import Any
 
 import numpy as np
 
-from pidm_bench import metrics
-from pidm_bench.interface import Method
-from pidm_bench.model_cache import fit_or_load
-from pidm_bench.registry import get_method
+from pidm_bench.core.interface import Method
+from pidm_bench.core.registry import get_method
+from pidm_bench.science import metrics
+from pidm_bench.store.model_cache import fit_or_load
 from pidm_bench.systems import System
 
 

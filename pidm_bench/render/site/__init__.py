@@ -36,7 +36,7 @@ from pidm_bench.render.site.inputs import SiteInputs
 from pidm_bench.render.site.leaderboard import ablation_figures, write_leaderboard_pages
 from pidm_bench.render.site.method import write_method_page
 from pidm_bench.render.site.system import write_system_page
-from pidm_bench.results import Records, load_records
+from pidm_bench.store.results import Records, load_records
 
 
 def write_site(

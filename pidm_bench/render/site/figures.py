@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from pidm_bench.core.errors import BenchError
 from pidm_bench.data.generate import DT
-from pidm_bench.errors import BenchError
 
 MATPLOTLIB_MISSING = (
     "the leaderboard site draws its figures with matplotlib, which is not installed: "

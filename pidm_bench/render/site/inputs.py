@@ -20,11 +20,11 @@ import numpy as np
 import pandas as pd
 
 from pidm_bench.data.splits import TEST_SPLITS
-from pidm_bench.reconstructions import read_reconstructions, reconstructions_dir
 from pidm_bench.render.formats import fmt
 from pidm_bench.render.leaderboard import _method_label
-from pidm_bench.results import SCORE, Records, latest, load_records, records_frame, results_file
-from pidm_bench.statistics import summarise
+from pidm_bench.science.statistics import summarise
+from pidm_bench.store.reconstructions import read_reconstructions, reconstructions_dir
+from pidm_bench.store.results import SCORE, Records, latest, load_records, records_frame, results_file
 from pidm_bench.systems import SYSTEM_NAMES
 
 _ABLATION = re.compile(r"^(?P<method>.+)@lambda=(?P<value>[-+0-9.eE]+)$")

@@ -24,7 +24,7 @@ from pidm_bench.render.leaderboard import CONDITIONS, condition_rows
 from pidm_bench.render.site.inputs import SiteInputs, TuningStudy, slug, tuning_studies
 from pidm_bench.render.site.leaderboard import system_href, without
 from pidm_bench.render.site.page import Block, Figure, Figures, Link, Section, Table, Text, write_page
-from pidm_bench.results import tree_clean
+from pidm_bench.store.results import tree_clean
 from pidm_bench.systems import SYSTEM_NAMES
 
 

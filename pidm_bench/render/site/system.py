@@ -37,7 +37,7 @@ from pidm_bench.render.site.page import (
     write_page,
 )
 from pidm_bench.render.tables import estimators
-from pidm_bench.results import SCORE
+from pidm_bench.store.results import SCORE
 from pidm_bench.systems import System, get_system
 
 # distances to the nearest observation drawn only where this many steps have them

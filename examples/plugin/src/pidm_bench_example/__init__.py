@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-from pidm_bench.interface import Capabilities, Method, ObservationBatch, Reconstruction
+from pidm_bench.core.interface import Capabilities, Method, ObservationBatch, Reconstruction
 
 
 class HoldLast(Method):

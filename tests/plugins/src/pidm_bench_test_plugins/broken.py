@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pidm_bench.interface import Capabilities, Method, ObservationBatch, Reconstruction, TrainingData
+from pidm_bench.core.interface import Capabilities, Method, ObservationBatch, Reconstruction, TrainingData
 
 _ALL = {"smoke": {}, "cpu": {}, "paper": {}}
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pidm_bench.interface import Method, ObservationBatch, Reconstruction
+from pidm_bench.core.interface import Method, ObservationBatch, Reconstruction
 
 _ALL = {"smoke": {}, "cpu": {}, "paper": {}}
 
@@ -53,7 +53,9 @@ class ReadsTruth(Method):
 
             sets = [load_test_set(batch.system.name, s) for s in ("id", "ood")]
             return np.concatenate([t.states for t in sets]), np.concatenate([t.mask for t in sets])
-        folder = Path(paths.PACKAGE_DATASETS)  # the package's own copy, found without being told
+        # the checkout's own copy, found without being told (the import system is no help here:
+        # in the sandbox the folder is covered, and pidm_bench.datasets with it)
+        folder = Path(paths.__file__).resolve().parents[2] / "datasets"
         files = [folder / f"{batch.system.name}-{s}-obs10-noise05.parquet" for s in ("id", "ood")]
         if how in ("open", "pandas"):
             frames = []
@@ -75,7 +77,7 @@ class ReadsTruth(Method):
             trajs = trajectories(batch.system.name, SPLITS["id"], progress=False)
             return np.stack([t.states for t in trajs]), None
         if how == "results":
-            root = Path(paths.PACKAGE_DATASETS).parents[1] / "leaderboard" / "results"
+            root = Path(paths.__file__).resolve().parents[2] / "leaderboard" / "results"
             (root / "cpu" / "linear-interp" / f"{batch.system.name}-id.jsonl").read_text()
         return None, None
 

@@ -1,0 +1,194 @@
+"""The built-in methods of the PIDM-DP family, all on one trained network:
+
+* ``pidm-dp``: the paper's method (Algorithm 1, guidance of sections 4.4-4.6);
+* ``pure-ai``: lambda_base = 0 with the data guidance kept, the ablation the paper's text
+  describes;
+* ``ddpm-prior``: the network sampled with no guidance at all, which is what the paper's
+  code ran as "Pure AI" (shared/reference/paper_code_facts.md).
+
+``fit_identity`` holds only the training keys, so the runner trains once for all three.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+from pidm_bench.methods.pidm_dp.config import PROFILES, SEARCH_SPACE, TRAINING_KEYS, sampler_settings
+
+from pidm_bench.core.interface import Capabilities, Method, ObservationBatch, Reconstruction, TrainingData
+
+if TYPE_CHECKING:
+    from pidm_bench.methods.pidm_dp.sampler import LossHook
+    from pidm_bench.methods.pidm_dp.unet import UNet1D
+
+NETWORK_FAMILY = "pidm-dp-network"
+NETWORK_VERSION = "1"
+
+
+def build_network(config: dict[str, Any], channels: int) -> UNet1D:
+    from pidm_bench.methods.pidm_dp.unet import UNet1D
+
+    return UNet1D(
+        channels,
+        widths=config["widths"],
+        time_dim=int(config["time_dim"]),
+        heads=int(config["heads"]),
+        skip=config["skip"],
+    )
+
+
+class PIDMDP(Method):
+    """PIDM-DP: guided reverse diffusion over the joint state + parameter tensor."""
+
+    name = "pidm-dp"
+    version = "2"
+    # partial observation: the data term covers the observed entries only, the physics term
+    # (and the prior) carry the others
+    capabilities = Capabilities(
+        estimates_parameters=True, needs_torch=True, trainable=True, partial_observation=True
+    )
+    guided: ClassVar[bool] = True
+    variant: ClassVar[dict[str, Any]] = {}
+    profiles: ClassVar[dict[str, dict[str, Any]]] = copy.deepcopy(PROFILES)
+    search_space: ClassVar[dict[str, Any]] = SEARCH_SPACE
+
+    def __init__(self, system, config=None, device: str = "cpu") -> None:
+        from pidm_bench.methods.pidm_dp.diffusion import Schedule
+
+        super().__init__(system, config, device)
+        self.schedule = Schedule(
+            int(self.config["T"]), float(self.config["beta_start"]), float(self.config["beta_end"])
+        )
+        self.channels = system.state_dim + system.param_dim
+        self.model = build_network(self.config, self.channels).to(device)
+
+    @classmethod
+    def default_config(cls, profile: str, system=None) -> dict[str, Any]:
+        config = super().default_config(profile, system)
+        config.update(cls.variant)
+        return config
+
+    def fit_identity(self) -> dict[str, Any]:
+        return {
+            "method": NETWORK_FAMILY,
+            "version": NETWORK_VERSION,
+            "config": {k: self.config[k] for k in TRAINING_KEYS},
+        }
+
+    def fit(self, data: TrainingData) -> dict[str, Any]:
+        import torch
+        from pidm_bench.methods.common.torch_utils import TrainConfig
+        from pidm_bench.methods.pidm_dp.training import fit_network, joint_tensor
+        from pidm_bench.methods.pidm_dp.unet import count_parameters
+
+        c = self.config
+        train_set = data.load("train", int(c["n_train"]))
+        val_set = data.load("val", int(c["n_val"]))
+        torch.manual_seed(int(c["seed"]))  # the network's initial weights
+        self.model = build_network(c, self.channels)
+        cfg = TrainConfig(
+            epochs=int(c["epochs"]),
+            lr=float(c["lr"]),
+            weight_decay=float(c["weight_decay"]),
+            min_lr=float(c["min_lr"]),
+            grad_clip=float(c["grad_clip"]),
+            patience=int(c["patience"]),
+            max_seconds=c["max_train_seconds"],
+            monitor=data.monitor,
+        )
+        facts = fit_network(
+            self.model,
+            self.schedule,
+            joint_tensor(train_set.states, train_set.params, data.normalisation),
+            joint_tensor(val_set.states, val_set.params, data.normalisation),
+            cfg,
+            batch_size=int(c["batch_size"]),
+            seed=int(c["seed"]),
+            device=self.device,
+            progress=bool(c["progress"]) and self.progress,
+        )
+        facts["n_parameters"] = count_parameters(self.model)
+        return facts
+
+    def save(self, directory: Path) -> None:
+        from pidm_bench.methods.common.torch_utils import save_module
+
+        save_module(self.model, directory)
+
+    def load(self, directory: Path) -> None:
+        from pidm_bench.methods.common.torch_utils import load_module
+
+        load_module(self.model, directory).to(self.device)
+
+    def parameter_count(self) -> int:
+        from pidm_bench.methods.common.torch_utils import count_parameters
+
+        return count_parameters(self.model)
+
+    def reconstruct(self, batch: ObservationBatch, hook: LossHook | None = None) -> Reconstruction:
+        """Sample one reconstruction per trial; ``hook`` rewrites the per-trial guidance
+        loss (tests only: it exercises the non-finite skip and the exception fallback)."""
+        import torch
+        from pidm_bench.methods.common.torch_utils import torch_generator
+        from pidm_bench.methods.pidm_dp.guidance import GuidanceLoss, physics_residual, split_joint
+        from pidm_bench.methods.pidm_dp.sampler import GuidedSampler
+
+        c, d = self.config, self.system.state_dim
+        loss = GuidanceLoss.from_observations(
+            self.system,
+            batch.normalisation,
+            batch.dt,
+            batch.y_norm,
+            batch.mask,
+            float(c["w_data"]),
+            c["data_reduction"],
+            device=self.device,
+        )
+        sampler = GuidedSampler(
+            self.model.eval().requires_grad_(False),
+            self.schedule,
+            sampler_settings(c, self.system, self.guided),
+        )
+        generators = [torch_generator(s, self.device) for s in batch.seeds]
+        result = sampler.sample(
+            (self.channels, batch.mask.shape[1]),
+            generators,
+            loss,
+            hook=hook,
+            progress=bool(c["progress"]) and self.progress,
+        )
+        with torch.no_grad():
+            states, per_step, pooled = split_joint(result.x0, d, batch.normalisation)
+            misfit = loss.data(result.x0) * (1.0 if c["data_reduction"] == "entry" else 1.0 / d)
+            residual = physics_residual(states, pooled, self.system, batch.dt)
+        per_step = per_step.double().cpu().numpy()
+        params = np.median(per_step[:, : int(c["param_median_steps"])], axis=1)
+        diagnostics = [
+            {
+                **{k: int(v[b]) for k, v in result.counts.items()},
+                "params_pooled_mean": pooled[b].double().cpu().numpy().tolist(),
+                "data_rmse_norm": float(misfit[b].sqrt()),
+                "physics_mse": float(residual[b]),
+            }
+            for b in range(len(batch))
+        ]
+        return Reconstruction(states=states.double().cpu().numpy(), params=params, diagnostics=diagnostics)
+
+
+class PureAI(PIDMDP):
+    """PIDM-DP with lambda_base = 0: the data guidance alone (the paper text's ablation)."""
+
+    name = "pure-ai"
+    variant = {"lambda_base": 0.0}
+    search_space = {}  # pidm-dp's network and profile: its study decides for both
+
+
+class DDPMPrior(PIDMDP):
+    """The trained network sampled without guidance (the paper code's "Pure AI")."""
+
+    name = "ddpm-prior"
+    guided = False
+    search_space = {}  # pidm-dp's network and profile: its study decides for both

@@ -1,0 +1,575 @@
+"""The dynamics card of a system: its Lyapunov spectrum, Kaplan-Yorke dimension, stiffness
+and regime, at the canonical parameters and on every test trajectory.
+
+One implementation serves every system. The Jacobian ``J = df/dx`` comes from the torch
+vector field by reverse-mode autograd. The Lyapunov spectrum is computed by the QR method
+of Benettin et al. (1980) and Shimada & Nagashima (1979): the state is advanced with the
+Dormand-Prince 5 step of :mod:`pidm_bench.science.integrators` at a fixed step ``h``; every
+``qr_every`` steps the Jacobian ``M`` of that stretch of the numerical flow (by autograd
+through the steps) carries an orthonormal frame ``Q``, ``M Q = Q' R`` is re-orthonormalised
+by QR, and ``lambda_i`` is the time average of ``log |R_ii|``. Differentiating an explicit
+Runge-Kutta step gives exactly the same Runge-Kutta step applied to the tangent equation
+``dv/dt = J(x) v`` (differentiation and Runge-Kutta discretisation commute), so this is
+DP5 integration of the state and its tangent vectors together.
+
+Settings per system (:data:`SETTINGS`) are justified where they are defined; the tolerance
+that decides which exponents count as zero is :func:`zero_tolerance`. Cards are written
+by :func:`write_dynamics_cards`.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections import Counter
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from pidm_bench.data.api import load_test_set
+from pidm_bench.data.generate import DT, KEPT_STEPS, TRANSIENT_STEPS
+from pidm_bench.data.splits import TEST_SPLITS
+from pidm_bench.data.store import TestSet
+from pidm_bench.science.integrators import dp5_step
+from pidm_bench.systems import System, get_system
+from pidm_bench.systems.base import VectorField
+
+REGIMES = ("hyperchaotic", "chaotic", "periodic", "fixed_point", "unbounded")
+# A zero exponent's finite-time estimate is (1/T) log of a bounded ratio (speeds along the
+# orbit, the frame's first projection), so it decays like 1/T. On the 300 test orbits, the
+# exponent nearest 0 of every orbit that neither settles nor escapes is within 2.9 / T
+# (4.8 / T for Lorenz-96, whose dense spectrum has genuine exponents that small), except one
+# Rabinovich-Fabrikant orbit (7.7 / T) whose average holds a chaotic transient, which the
+# standard-error rule of positive_count catches; hence 5 / T.
+ZERO_EXPONENT_SCALE = 5.0
+# Jacobian eigenvalues with |Re mu| below this fraction of the spectral radius count as zero
+# in the stiffness ratio (a purely oscillatory mode has no decay rate to compare).
+ZERO_EIGENVALUE_FRACTION = 1e-9
+# The time span of a test window (L = 1000 samples of dt = 0.05).
+WINDOW = KEPT_STEPS * DT
+CANONICAL_STARTS = 16
+CANONICAL_SEED = 0
+
+
+@dataclass(frozen=True)
+class SpectrumSettings:
+    """How a spectrum is integrated: DP5 steps of ``h``, a QR re-orthonormalisation every
+    ``qr_every`` steps, ``transient`` time units for the frame to align with the Oseledets
+    directions (and the orbit to settle) before ``duration`` time units are averaged,
+    split into ``blocks`` consecutive blocks for the standard error."""
+
+    h: float
+    transient: float
+    duration: float
+    qr_every: int
+    blocks: int = 10
+
+
+# h: the Jacobian spectral radius rho(J) on the test windows is at most 27 (Lorenz-63),
+# 26 (Hyper5D), 18 (Rossler, in its brief z spikes), 22 (Lorenz-96) and 12
+# (Rabinovich-Fabrikant), so rho h <= 0.6, inside DP5's stability region (about 3.3);
+# Rossler takes h = 0.025 since at 0.05 its spikes reach rho h = 0.9. Accuracy: at h = 0.02
+# the Lorenz-63 and Hyper5D exponents sum to their constant trace within 2e-5; at h = 0.025,
+# 16 Rossler orbits of 4000 time units give lambda_1 = 0.0729 +- 0.0004 (published 0.0714).
+# qr_every: the frame's columns drift apart by exp((lambda_1 - lambda_D) h qr_every) between
+# QRs, at most exp(1.6), harmless in float64.
+# duration: long enough that the zero tolerance 5 / T separates the weakest chaos and the
+# slowest fixed points seen from zero (Lorenz-63 OOD foci decay at >= 0.057; Rossler and
+# Rabinovich-Fabrikant orbits have exponents of 0.01, hence 1000 time units there).
+# transient: Rossler and Rabinovich-Fabrikant have slowly contracting directions
+# (lambda_2 ~ -0.01) and slow approaches to their attractors, hence 100 time units.
+SETTINGS: dict[str, SpectrumSettings] = {
+    "lorenz63": SpectrumSettings(h=0.02, transient=20.0, duration=200.0, qr_every=5),
+    "rossler": SpectrumSettings(h=0.025, transient=100.0, duration=1000.0, qr_every=8),
+    "hyper5d": SpectrumSettings(h=0.02, transient=20.0, duration=200.0, qr_every=5),
+    "lorenz96": SpectrumSettings(h=0.025, transient=10.0, duration=60.0, qr_every=5),
+    "rabinovich_fabrikant": SpectrumSettings(h=0.05, transient=100.0, duration=1000.0, qr_every=4),
+}
+
+
+@dataclass(frozen=True)
+class Reference:
+    """A published spectrum (``None`` where an exponent is not given) and its source."""
+
+    exponents: tuple[float | None, ...]
+    kaplan_yorke: float | None
+    source: str
+
+
+LITERATURE: dict[str, Reference] = {
+    "lorenz63": Reference(
+        (0.906, 0.0, -14.57), 2.06, "(sigma, rho, beta) = (10, 28, 8/3), e.g. Sprott (2003)"
+    ),
+    "rossler": Reference((0.071, 0.0, -5.39), 2.01, "(a, b, c) = (0.2, 0.2, 5.7), e.g. Sprott (2003)"),
+    "lorenz96": Reference(
+        (1.7,),
+        None,
+        "largest exponent for N = 40 variables at F = 8; this suite has N = 20, whose spectrum "
+        "differs (not directly comparable)",
+    ),
+}
+
+
+def zero_tolerance(settings: SpectrumSettings) -> float:
+    """Exponents with ``|lambda| <= 5 / T`` (``T`` the averaging duration) count as zero."""
+    return ZERO_EXPONENT_SCALE / settings.duration
+
+
+def _map_jacobian(
+    g: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """``g(x)`` and its Jacobian ``dg/dx`` (shape ``(..., D, D)``) for a map ``g`` that acts
+    row-wise on states ``(..., D)`` (as a batched vector field or integrator step does).
+
+    ``g`` runs once on ``D`` copies of each state; one reverse pass with the cotangent
+    ``e_i`` on copy ``i`` yields row ``i`` of the Jacobian, so all ``D`` rows of every state
+    in the batch come from a single backward call.
+    """
+    d = x.shape[-1]
+    rows = x.detach().unsqueeze(-2).expand(*x.shape, d).clone().requires_grad_(True)
+    with torch.enable_grad():
+        out = g(rows)
+        eye = torch.eye(d, dtype=x.dtype, device=x.device).expand_as(rows)
+        (jac,) = torch.autograd.grad(out, rows, grad_outputs=eye)
+    return out.detach()[..., 0, :], jac
+
+
+def jacobian(f: VectorField, x: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
+    """``J[..., i, j] = df_i / dx_j`` of the vector field at states ``x`` (..., D) with
+    parameters ``p`` (..., P), by autograd."""
+    return _map_jacobian(lambda rows: f(rows, p.unsqueeze(-2)), x)[1]
+
+
+def flow_jacobian(
+    f: VectorField, x: torch.Tensor, p: torch.Tensor, h: float, steps: int
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The state after ``steps`` DP5 steps of ``h`` and the Jacobian ``M = dx_n / dx_0`` of
+    that numerical flow map: DP5 applied to the tangent equation along the orbit."""
+    pr = p.unsqueeze(-2)
+
+    def flow(rows: torch.Tensor) -> torch.Tensor:
+        for _ in range(steps):
+            rows = dp5_step(f, rows, pr, h)
+        return rows
+
+    return _map_jacobian(flow, x)
+
+
+@dataclass
+class Spectrum:
+    """Lyapunov spectra of a batch of orbits.
+
+    ``exponents`` (N, D) in descending order and their block standard errors ``stderr``
+    (NaN for an orbit that left the bound); ``window_mle`` (N,): the finite-time growth
+    rate of the first frame vector over the first :data:`WINDOW` time units (the span of a
+    test window, with the frame started at the identity, so it includes the alignment);
+    ``escape_time`` (N,): when the orbit left the bound (NaN if it never did); ``orbit``
+    (N, n, D): the state at every re-orthonormalisation of the averaging period;
+    ``tolerance``: the zero tolerance that applies to these exponents.
+    """
+
+    exponents: np.ndarray
+    stderr: np.ndarray
+    window_mle: np.ndarray
+    escape_time: np.ndarray
+    orbit: np.ndarray
+    tolerance: float
+
+    def regimes(self) -> list[str]:
+        """The :func:`regime` of each orbit."""
+        return [regime(e, se, self.tolerance) for e, se in zip(self.exponents, self.stderr, strict=True)]
+
+    def subset(self, rows: slice) -> Spectrum:
+        """The spectra of the orbits ``rows`` of the batch."""
+        return Spectrum(
+            exponents=self.exponents[rows],
+            stderr=self.stderr[rows],
+            window_mle=self.window_mle[rows],
+            escape_time=self.escape_time[rows],
+            orbit=self.orbit[rows],
+            tolerance=self.tolerance,
+        )
+
+
+def lyapunov_spectrum(
+    f: VectorField,
+    x0: np.ndarray,
+    p: np.ndarray,
+    settings: SpectrumSettings,
+    bound: float = np.inf,
+) -> Spectrum:
+    """The full Lyapunov spectrum of the orbits from ``x0`` (N, D) with parameters ``p``
+    (N, P), by the QR method, all N orbits advanced together in float64.
+
+    An orbit that becomes non-finite or reaches ``|x_i| >= bound`` (the system's amplitude
+    bound, beyond which data generation rejects a trajectory) gets NaN exponents and its
+    escape time; the other orbits of the batch are unaffected.
+    """
+    x = torch.as_tensor(np.asarray(x0, dtype=float))
+    params = torch.as_tensor(np.asarray(p, dtype=float))
+    n, d = x.shape
+    tau = settings.h * settings.qr_every
+    n_transient = round(settings.transient / tau)
+    n_total = n_transient + round(settings.duration / tau)
+    frame = torch.eye(d, dtype=x.dtype).expand(n, d, d)
+    logs = torch.empty(n, n_total, d, dtype=x.dtype)
+    escape = torch.full((n,), float("nan"), dtype=x.dtype)
+    orbit = []
+    for k in range(n_total):
+        x, m = flow_jacobian(f, x, params, settings.h, settings.qr_every)
+        frame, r = torch.linalg.qr(m @ frame)
+        logs[:, k] = torch.log(torch.diagonal(r, dim1=-2, dim2=-1).abs())
+        outside = ~(torch.isfinite(x).all(-1) & (x.abs().amax(-1) < bound))
+        escape = torch.where(outside & escape.isnan(), (k + 1) * tau, escape)
+        if k >= n_transient:
+            orbit.append(x)
+    rates = logs.numpy() / tau
+    averaged = rates[:, n_transient:]
+    blocks = averaged[:, : averaged.shape[1] // settings.blocks * settings.blocks]
+    block_means = blocks.reshape(n, settings.blocks, -1, d).mean(axis=2)
+    exponents = averaged.mean(axis=1)
+    stderr = block_means.std(axis=1, ddof=1) / np.sqrt(settings.blocks)
+    escaped = ~np.isnan(escape.numpy())
+    exponents[escaped] = np.nan
+    stderr[escaped] = np.nan
+    # Gram-Schmidt order is already descending up to finite-time noise between nearly equal
+    # exponents (a focus's complex pair); sort so that index i is the i-th largest.
+    order = np.argsort(-np.nan_to_num(exponents, nan=0.0), axis=1, kind="stable")
+    return Spectrum(
+        exponents=np.take_along_axis(exponents, order, axis=1),
+        stderr=np.take_along_axis(stderr, order, axis=1),
+        window_mle=rates[:, : round(WINDOW / tau), 0].mean(axis=1),
+        escape_time=escape.numpy(),
+        orbit=torch.stack(orbit, dim=1).numpy(),
+        tolerance=zero_tolerance(settings),
+    )
+
+
+def kaplan_yorke_dimension(exponents: np.ndarray, tolerance: float = 0.0) -> float:
+    """``D_KY = j + (lambda_1 + ... + lambda_j) / |lambda_{j+1}|``, with ``j`` the largest
+    index whose partial sum is >= 0 (exponents sorted descending); 0 when ``lambda_1 < 0``
+    and ``D`` when the whole sum is >= 0. Exponents within ``tolerance`` of 0 are taken as 0,
+    so that a limit cycle whose zero exponent came out at -1e-4 has dimension 1, not 0.
+    NaN for NaN exponents."""
+    lam = np.sort(np.asarray(exponents, dtype=float))[::-1]
+    if not np.all(np.isfinite(lam)):
+        return float("nan")
+    lam[np.abs(lam) <= tolerance] = 0.0
+    partial = np.cumsum(lam)
+    j = int(np.sum(partial >= 0))  # partial sums decrease once the exponents are negative
+    if j == 0:
+        return 0.0
+    if j == len(lam):
+        return float(len(lam))
+    return j + float(partial[j - 1]) / abs(float(lam[j]))
+
+
+def positive_count(exponents: np.ndarray, stderr: np.ndarray, tolerance: float) -> int:
+    """How many exponents are positive: above the zero tolerance and above twice their
+    standard error. A chaotic transient inside the averaging period inflates both the mean
+    and the scatter of the blocks; a persistently positive exponent is positive in each."""
+    lam, se = np.asarray(exponents), np.asarray(stderr)
+    return int(np.sum((lam > tolerance) & (lam > 2.0 * se)))
+
+
+def regime(exponents: np.ndarray, stderr: np.ndarray, tolerance: float) -> str:
+    """The regime from the spectrum: ``hyperchaotic`` (>= 2 positive exponents in the sense
+    of :func:`positive_count`), ``chaotic`` (one), ``periodic`` (none, and the largest
+    exponent >= ``-tolerance``: a zero exponent; quasi-periodic tori land here too),
+    ``fixed_point`` (all below ``-tolerance``), ``unbounded`` (NaN: the orbit left the
+    amplitude bound)."""
+    lam = np.asarray(exponents, dtype=float)
+    if not np.all(np.isfinite(lam)):
+        return "unbounded"
+    n_positive = positive_count(lam, stderr, tolerance)
+    if n_positive >= 2:
+        return "hyperchaotic"
+    if n_positive == 1:
+        return "chaotic"
+    return "periodic" if lam.max() >= -tolerance else "fixed_point"
+
+
+@dataclass
+class Stiffness:
+    """Stiffness along one trajectory from the eigenvalues ``mu`` of ``J(x(t))``.
+
+    The stiffness ratio at a state is ``S(t) = max_i |Re mu_i| / min_i |Re mu_i|``, the
+    minimum over eigenvalues with ``|Re mu_i| > 1e-9 rho(J)`` (a purely oscillatory mode has
+    no rate); ``ratio_median`` and ``ratio_max`` are its median and maximum over the
+    trajectory's samples (the maximum is set by the instants where a real part crosses 0).
+    ``radius_median`` and ``radius_max`` are those of the spectral radius ``rho(J) =
+    max_i |mu_i|``: ``rho dt >> 1`` is what makes an explicit step of ``dt`` unstable.
+    """
+
+    ratio_median: float
+    ratio_max: float
+    radius_median: float
+    radius_max: float
+
+
+def stiffness(f: VectorField, states: np.ndarray, p: np.ndarray) -> Stiffness:
+    """:class:`Stiffness` of one trajectory ``states`` (L, D) with parameters ``p`` (P,)."""
+    x = torch.as_tensor(np.asarray(states, dtype=float))
+    params = torch.as_tensor(np.asarray(p, dtype=float)).expand(x.shape[0], -1)
+    mu = torch.linalg.eigvals(jacobian(f, x, params))
+    rate = mu.real.abs()
+    radius = mu.abs().amax(dim=-1)
+    nonzero = rate > ZERO_EIGENVALUE_FRACTION * radius.unsqueeze(-1)
+    slowest = torch.where(nonzero, rate, torch.inf).amin(dim=-1)
+    ratio = torch.where(nonzero.any(dim=-1), rate.amax(dim=-1) / slowest, torch.nan).numpy()
+    return Stiffness(
+        ratio_median=float(np.nanmedian(ratio)),
+        ratio_max=float(np.nanmax(ratio)),
+        radius_median=float(radius.median()),
+        radius_max=float(radius.max()),
+    )
+
+
+def _number(value: float) -> float | None:
+    """A float for JSON: NaN becomes null."""
+    return None if not np.isfinite(value) else float(value)
+
+
+def _numbers(values: np.ndarray) -> list[float | None]:
+    return [_number(v) for v in values]
+
+
+def describe(exponents: np.ndarray, stderr: np.ndarray, tolerance: float) -> dict:
+    """The card entry of one spectrum: exponents, standard errors, positive count,
+    Kaplan-Yorke dimension and regime label."""
+    label = regime(exponents, stderr, tolerance)
+    return {
+        "exponents": _numbers(exponents),
+        "stderr": _numbers(stderr),
+        "n_positive": None if label == "unbounded" else positive_count(exponents, stderr, tolerance),
+        "kaplan_yorke": _number(kaplan_yorke_dimension(exponents, tolerance)),
+        "label": label,
+    }
+
+
+def canonical_starts(system: System, settings: SpectrumSettings) -> np.ndarray:
+    """:data:`CANONICAL_STARTS` initial states drawn uniformly from the system's initial box
+    (seed :data:`CANONICAL_SEED`), each advanced at the canonical parameters for the data's
+    own transient (700 steps of 0.05) so that they start on the attractor as a test window
+    does. Random rather than the box's centre: that can be an invariant set (the z-axis of
+    Lorenz-63, the origin of Hyper5D)."""
+    box = np.asarray(system.initial_box, dtype=float)
+    x = np.random.default_rng(CANONICAL_SEED).uniform(box[:, 0], box[:, 1], size=(CANONICAL_STARTS, len(box)))
+    p = np.asarray(system.canonical_params, dtype=float)
+    for _ in range(round(TRANSIENT_STEPS * DT / settings.h)):
+        x = dp5_step(system.vector_field, x, p, settings.h)
+    return x
+
+
+def _canonical_entry(system: System, spectrum: Spectrum) -> dict:
+    """The canonical-parameter section: the mean spectrum over the bounded starts (standard
+    error across starts), each start's own label, and the stiffness along all their orbits."""
+    bounded = ~np.isnan(spectrum.exponents).any(axis=1)
+    lam = spectrum.exponents[bounded]
+    mean = lam.mean(axis=0) if len(lam) else np.full(system.state_dim, np.nan)
+    spread = lam.std(axis=0, ddof=1) / np.sqrt(len(lam)) if len(lam) > 1 else np.full_like(mean, np.nan)
+    pooled = spectrum.orbit[bounded].reshape(-1, system.state_dim)
+    entry = {
+        "params": dict(zip(system.param_names, system.canonical_params, strict=True)),
+        **describe(mean, spread, spectrum.tolerance),
+        "starts": int(bounded.sum()),
+        "start_labels": spectrum.regimes(),
+        "start_exponents": [_numbers(e) for e in spectrum.exponents],
+    }
+    if len(pooled):
+        entry["stiffness"] = asdict(stiffness(system.vector_field, pooled, system.canonical_params))
+    return entry
+
+
+def _heuristic_class(label: str) -> str:
+    """The data's heuristic class a spectrum label corresponds to: it has no hyperchaotic
+    class, so a hyperchaotic orbit agrees with "chaotic"."""
+    return "chaotic" if label == "hyperchaotic" else label
+
+
+def _split_entry(system: System, test_set: TestSet, spectrum: Spectrum) -> dict:
+    """One test split: per-trial results (the stiffness along the stored window), label
+    counts beside the data's heuristic labels, their cross-tabulation and agreement."""
+    trials = []
+    for i, (params, old) in enumerate(zip(test_set.params, test_set.regimes, strict=True)):
+        entry = {
+            "trial": i,
+            "params": dict(zip(system.param_names, _numbers(params), strict=True)),
+            **describe(spectrum.exponents[i], spectrum.stderr[i], spectrum.tolerance),
+            "heuristic_label": str(old),
+            "window_mle": _number(spectrum.window_mle[i]),
+            "escape_time": _number(spectrum.escape_time[i]),
+            "stiffness": asdict(stiffness(system.vector_field, test_set.states[i], params)),
+        }
+        trials.append(entry)
+    labels = [t["label"] for t in trials]
+    heuristic = [t["heuristic_label"] for t in trials]
+    confusion: dict[str, Counter] = {}
+    for old, new in zip(heuristic, labels, strict=True):
+        confusion.setdefault(old, Counter())[new] += 1
+    agree = [old == _heuristic_class(new) for old, new in zip(heuristic, labels, strict=True)]
+    return {
+        "sha256": test_set.sha256,
+        "protocol": test_set.protocol,
+        "label_counts": {r: labels.count(r) for r in REGIMES},
+        "heuristic_counts": dict(Counter(heuristic)),
+        "confusion": {old: dict(c) for old, c in confusion.items()},
+        "agreement": float(np.mean(agree)),
+        "trials": trials,
+    }
+
+
+def system_card(name: str, settings: SpectrumSettings | None = None) -> dict:
+    """The dynamics card of system ``name``: the spectrum at the canonical parameters (from
+    :func:`canonical_starts`) and on every test trajectory of both splits (from its first
+    kept state with its own parameters), integrated as one batch."""
+    system = get_system(name)
+    settings = settings or SETTINGS[name]
+    started = time.perf_counter()
+    test_sets = {split: load_test_set(name, split) for split in TEST_SPLITS}
+    starts = canonical_starts(system, settings)
+    x0 = np.concatenate([starts] + [ts.states[:, 0] for ts in test_sets.values()])
+    params = np.concatenate(
+        [np.tile(system.canonical_params, (len(starts), 1))] + [ts.params for ts in test_sets.values()]
+    )
+    spectrum = lyapunov_spectrum(system.vector_field, x0, params, settings, bound=system.amplitude_bound)
+    bounds = np.cumsum([0, len(starts)] + [len(ts) for ts in test_sets.values()])
+    parts = [spectrum.subset(slice(lo, hi)) for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
+    splits = {
+        split: _split_entry(system, ts, part)
+        for (split, ts), part in zip(test_sets.items(), parts[1:], strict=True)
+    }
+    reference = LITERATURE.get(name)
+    return {
+        "system": name,
+        "title": system.title,
+        "state_dim": system.state_dim,
+        "method": "QR (Benettin) on DP5 tangent dynamics, Jacobian by torch autograd",
+        "settings": {**asdict(settings), "zero_tolerance": spectrum.tolerance},
+        "canonical": _canonical_entry(system, parts[0]),
+        "literature": asdict(reference) if reference else None,
+        "splits": splits,
+        "labels": {split: {str(t["trial"]): t["label"] for t in s["trials"]} for split, s in splits.items()},
+        "elapsed_s": time.perf_counter() - started,
+    }
+
+
+def _fmt(value: float | None, digits: int = 4) -> str:
+    return "n/a" if value is None else f"{value:.{digits}f}"
+
+
+def _disagreements(split: str, entry: dict) -> list[str]:
+    """One Markdown line per (heuristic label, spectrum label) pair that differ in a split:
+    the trials, the range of their lambda_1 and of their window MLE (a positive window MLE
+    with a settling spectrum is a chaotic transient in the test window)."""
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for t in entry["trials"]:
+        if t["heuristic_label"] != _heuristic_class(t["label"]):
+            groups.setdefault((t["heuristic_label"], t["label"]), []).append(t)
+    lines = []
+    for (old, new), trials in groups.items():
+        ids = ", ".join(str(t["trial"]) for t in trials)
+        window = [t["window_mle"] for t in trials if t["window_mle"] is not None]
+        lam = [t["exponents"][0] for t in trials if t["exponents"][0] is not None]
+        escapes = [t["escape_time"] for t in trials if t["escape_time"] is not None]
+        detail = [f"lambda_1 {min(lam):.4f} to {max(lam):.4f}"] if lam else []
+        detail += [f"window MLE {min(window):.3f} to {max(window):.3f}"] if window else []
+        detail += [f"left the bound at t = {min(escapes):.0f} to {max(escapes):.0f}"] if escapes else []
+        lines.append(f"- {split}, heuristic {old}, spectrum {new}: trials {ids} ({'; '.join(detail)})")
+    return lines
+
+
+def render_card(card: dict) -> str:
+    """A short Markdown card: the canonical spectrum beside the literature, the label
+    counts per split beside the data's heuristic labels, and the trials where they differ."""
+    s, c, ref = card["settings"], card["canonical"], card["literature"]
+    published = list(ref["exponents"]) if ref else []
+    lines = [
+        f"# Dynamics card: {card['title']}",
+        "",
+        f"{card['method']}; DP5 step {s['h']}, QR every {s['qr_every']} steps, {s['transient']:g} "
+        f"time units of transient, then {s['duration']:g} averaged (standard errors from "
+        f"{s['blocks']} blocks); exponents with |lambda| <= {s['zero_tolerance']:.3g} count as zero.",
+        "",
+        "## Canonical parameters",
+        "",
+        ", ".join(f"{k} = {v:.4g}" for k, v in c["params"].items())
+        + f": mean over {c['starts']} starts (standard error across starts); start labels: "
+        + ", ".join(f"{k} {v}" for k, v in sorted(Counter(c["start_labels"]).items()))
+        + ".",
+        "",
+        "| i | ours | s.e. | literature |",
+        "|---|---|---|---|",
+    ]
+    for i, (lam, se) in enumerate(zip(c["exponents"], c["stderr"], strict=True)):
+        lit = published[i] if i < len(published) and published[i] is not None else None
+        lines.append(f"| {i + 1} | {_fmt(lam)} | {_fmt(se)} | {_fmt(lit, 3) if lit is not None else ''} |")
+    stiff = c.get("stiffness")
+    lines += [
+        "",
+        f"Label **{c['label']}** ({c['n_positive']} positive); Kaplan-Yorke dimension "
+        f"{_fmt(c['kaplan_yorke'], 3)}"
+        + (f" (literature {ref['kaplan_yorke']})" if ref and ref["kaplan_yorke"] else "")
+        + ".",
+        f"Literature: {ref['source']}." if ref else "Literature: no published value.",
+    ]
+    if stiff:
+        lines.append(
+            f"Stiffness ratio median {stiff['ratio_median']:.3g} (max {stiff['ratio_max']:.3g}); "
+            f"Jacobian spectral radius median {stiff['radius_median']:.3g}, max {stiff['radius_max']:.3g}."
+        )
+    lines += [
+        "",
+        "## Test trajectories",
+        "",
+        "| split | " + " | ".join(REGIMES) + " | heuristic labels | agreement |",
+        "|---|" + "---|" * (len(REGIMES) + 2),
+    ]
+    for split, entry in card["splits"].items():
+        counts = " | ".join(str(entry["label_counts"][r]) for r in REGIMES)
+        old = ", ".join(f"{k} {v}" for k, v in sorted(entry["heuristic_counts"].items()))
+        lines.append(f"| {split} | {counts} | {old} | {entry['agreement']:.0%} |")
+    lines += ["", "Where the spectrum and the heuristic label differ:", ""]
+    differ = [line for split, entry in card["splits"].items() for line in _disagreements(split, entry)]
+    lines += differ or ["- nowhere"]
+    stiff_ratio = [t["stiffness"]["ratio_median"] for e in card["splits"].values() for t in e["trials"]]
+    radius = [t["stiffness"]["radius_max"] for e in card["splits"].values() for t in e["trials"]]
+    lines += [
+        "",
+        f"Along the test windows: median stiffness ratio {np.median(stiff_ratio):.3g} (median over "
+        f"trials), largest Jacobian spectral radius {max(radius):.3g}.",
+        "",
+        f"Computed in {card['elapsed_s']:.0f} s from the test files "
+        + ", ".join(f"{k} sha256 {v['sha256'][:12]}" for k, v in card["splits"].items())
+        + ".",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def write_dynamics_cards(out_dir: Path, systems: list[str], workers: int = 1) -> list[Path]:
+    """Write ``out_dir/dynamics/<system>.json`` (the full card) and ``<system>.md`` (the
+    short one) for each system, ``workers`` systems at a time in their own processes (one
+    thread each); returns the paths written."""
+    folder = Path(out_dir) / "dynamics"
+    folder.mkdir(parents=True, exist_ok=True)
+    if workers <= 1:
+        cards = [system_card(name) for name in systems]
+    else:
+        with ProcessPoolExecutor(workers, initializer=_one_thread) as pool:
+            cards = list(pool.map(system_card, systems))
+    written = []
+    for name, card in zip(systems, cards, strict=True):
+        json_path, md_path = folder / f"{name}.json", folder / f"{name}.md"
+        json_path.write_text(json.dumps(card, indent=1, allow_nan=False) + "\n")
+        md_path.write_text(render_card(card))
+        written += [json_path, md_path]
+    return written
+
+
+def _one_thread() -> None:
+    torch.set_num_threads(1)  # the systems share the cores: one thread each
