@@ -263,7 +263,7 @@ def _results_in(args: argparse.Namespace) -> Path:
 
 
 def cmd_leaderboard(args: argparse.Namespace) -> int:
-    from pidm_bench.render.leaderboard import write_leaderboard
+    from pidm_bench.render.publish import write_leaderboard
 
     out = writable_dir(Path(args.out), "--out")
     paths = write_leaderboard(_results_in(args), args.profile, out, args.reference, args.require_clean)

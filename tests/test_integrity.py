@@ -26,7 +26,7 @@ from pidm_bench.data.paths import datasets_dir
 from pidm_bench.execution.runner import RunSpec, run
 from pidm_bench.isolation import sandbox
 from pidm_bench.render.aggregate import condition_stats
-from pidm_bench.render.leaderboard import write_leaderboard
+from pidm_bench.render.publish import write_leaderboard
 from pidm_bench.store.results import (
     InvalidRecordWarning,
     TornLineWarning,

@@ -13,7 +13,7 @@ import pytest
 
 from pidm_bench.render.formats import write_table
 from pidm_bench.render.latex import PACKAGES, UNICODE_TO_LATEX, LatexEncodingError, escape, latex_table
-from pidm_bench.render.leaderboard import write_leaderboard
+from pidm_bench.render.publish import write_leaderboard
 from pidm_bench.render.reproduction import write_reproduction
 from pidm_bench.render.tables import write_tables
 

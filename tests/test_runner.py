@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from pidm_bench.execution.runner import RunSpec, run
-from pidm_bench.render.leaderboard import write_leaderboard
+from pidm_bench.render.publish import write_leaderboard
 from pidm_bench.store.results import load_records
 
 

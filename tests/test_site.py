@@ -27,9 +27,10 @@ import pytest
 import pidm_bench
 from pidm_bench.core.errors import BenchError
 from pidm_bench.render.formats import cell_number, write_index, write_table
-from pidm_bench.render.leaderboard import write_leaderboard
+from pidm_bench.render.publish import write_leaderboard
 from pidm_bench.render.reproduction import write_reproduction
-from pidm_bench.render.site import figures, write_site
+from pidm_bench.render.site import figures
+from pidm_bench.render.site.build import write_site
 from pidm_bench.render.tables import write_tables
 
 REPO = Path(__file__).resolve().parents[1]

@@ -11,9 +11,10 @@ import numpy as np
 
 from pidm_bench.core.errors import DatasetError, UnknownNameError
 from pidm_bench.data.cache import combined_hash, trajectories, trajectory_hash
-from pidm_bench.data.generate import GeneratorSettings
+from pidm_bench.data.generate import GeneratorSettings, Trajectory
 from pidm_bench.data.manifest import load_manifest, manifest_path, system_entry
 from pidm_bench.data.normalisation import Normalisation
+from pidm_bench.data.observe import make_test_set
 from pidm_bench.data.paths import cache_dir, datasets_dir, restore_hint, test_file_name
 from pidm_bench.data.protocols import DEFAULT_PROTOCOL, get_protocol
 from pidm_bench.data.splits import TEST_SPLITS, TRAINING_SPLITS, get_split
@@ -162,9 +163,6 @@ def _observed(
     system: str, split: str, clean: TrainingSet | TestSet, normalisation: Normalisation, protocol: str
 ) -> TestSet:
     """The trajectories of ``clean`` observed under ``protocol`` with ``split``'s seeds."""
-    from pidm_bench.data.build import make_test_set
-    from pidm_bench.data.generate import Trajectory
-
     trajs = [
         Trajectory(s, p, s[0], r) for s, p, r in zip(clean.states, clean.params, clean.regimes, strict=True)
     ]

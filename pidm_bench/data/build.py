@@ -14,14 +14,16 @@ import scipy
 
 from pidm_bench import __version__
 from pidm_bench.core.errors import DatasetError
+from pidm_bench.data.api import PROTOCOL_HASHES, DataHashWarning, load_test_set, load_training_set
 from pidm_bench.data.cache import combined_hash, trajectories, trajectory_hash
 from pidm_bench.data.generate import GeneratorSettings, Trajectory
 from pidm_bench.data.manifest import load_manifest, manifest_path, manifest_problems, save_manifest
 from pidm_bench.data.normalisation import Normalisation
+from pidm_bench.data.observe import make_test_set
 from pidm_bench.data.paths import datasets_dir, restore_hint, test_file_name
-from pidm_bench.data.protocols import DEFAULT_PROTOCOL, Protocol, get_protocol
+from pidm_bench.data.protocols import DEFAULT_PROTOCOL, GRIDS, Protocol, get_protocol
 from pidm_bench.data.splits import SPLITS, TEST_SPLITS, TRAINING_SPLITS
-from pidm_bench.data.store import TestSet, read_metadata, sha256_file, write_test_set
+from pidm_bench.data.store import read_metadata, sha256_file, write_test_set
 from pidm_bench.systems import SYSTEM_NAMES, get_system
 
 
@@ -30,74 +32,6 @@ def _summary(trajs: list[Trajectory]) -> dict:
     for t in trajs:
         redraws.update(t.redraws)
     return {"regimes": dict(Counter(t.regime for t in trajs)), "redraws": dict(redraws)}
-
-
-def make_test_set(
-    system_name: str, split: str, trajs: list[Trajectory], normalisation: Normalisation, protocol: Protocol
-) -> TestSet:
-    """Draw and freeze the observations of each test trajectory under ``protocol``."""
-    spec = SPLITS[split]
-    system = get_system(system_name)
-    states = np.stack([t.states for t in trajs])
-    params = np.stack([t.params for t in trajs])
-    times = GeneratorSettings().kept_times
-    seeds = [protocol.observation_seed(spec.seed, i) for i in spec.indices]
-    channels = protocol.channels(system.state_dim, system.partial_channels)
-    ts = TestSet(
-        system=system,
-        split=split,
-        protocol=protocol.name,
-        states=states,
-        params=params,
-        mask=np.zeros(states.shape[:2], dtype=bool),
-        y_norm=np.full(states.shape, np.nan),
-        y=np.full(states.shape, np.nan),
-        times=times,
-        regimes=np.array([t.regime for t in trajs]),
-        trajectory_seeds=np.full(len(trajs), spec.seed),
-        trajectory_indices=np.asarray(spec.indices),
-        observation_seeds=np.asarray(seeds),
-        normalisation=normalisation,
-        noise_std_norm=protocol.noise_std,
-        channels=None if channels.all() else channels,
-    )
-    if protocol.kind == "irregular":
-        _observe_off_grid(ts, protocol)
-        return ts
-    for i, seed in enumerate(seeds):
-        ts.mask[i], ts.y_norm[i], ts.y[i] = protocol.observe(states[i], normalisation, seed, ts.channels)
-    return ts
-
-
-# DP5 sub-steps from the preceding sample to an off-grid observation time: h <= 0.0025,
-# whose local error (~h^6) is far below the float32 rounding of the frozen sample it starts from
-_OFF_GRID_SUBSTEPS = 20
-
-
-def _observe_off_grid(ts: TestSet, protocol: Protocol) -> None:
-    """Fill ``ts.obs_*``: each trial's Poisson observation times, the truth there (integrated
-    from the preceding frozen sample), and the noisy observations of it."""
-    from pidm_bench.science.integrators import dp5_step
-
-    dt = float(ts.times[1] - ts.times[0])
-    drawn = []
-    for i, seed in enumerate(ts.observation_seeds):
-        t_obs = protocol.observation_times(ts.times, int(seed))
-        k = np.minimum(((t_obs - ts.times[0]) / dt).astype(int), len(ts.times) - 1)
-        x = ts.states[i, k].astype(float)
-        h = (t_obs - ts.times[k])[:, None] / _OFF_GRID_SUBSTEPS
-        for _ in range(_OFF_GRID_SUBSTEPS):
-            x = dp5_step(ts.system.vector_field, x, ts.params[i][None, :], h)
-        noise = np.random.default_rng([int(seed), 1]).normal(0.0, protocol.noise_std, size=x.shape)
-        drawn.append((t_obs, ts.normalisation.normalise_states(x) + noise))
-    width = max(len(t) for t, _ in drawn)
-    n, d = len(drawn), ts.states.shape[-1]
-    ts.obs_times = np.full((n, width), np.nan)
-    ts.obs_y_norm = np.full((n, width, d), np.nan)
-    for i, (t_obs, y_norm) in enumerate(drawn):
-        ts.obs_times[i, : len(t_obs)] = t_obs
-        ts.obs_y_norm[i, : len(t_obs)] = y_norm
-    ts.obs_y = ts.normalisation.denormalise_states(ts.obs_y_norm)
 
 
 def build(
@@ -169,8 +103,6 @@ def build(
 def _refresh_training_cache(name: str, workers: int, directory: Path, progress: bool) -> str:
     """Regenerate the training splits of a frozen system into the cache and say whether
     they match the manifest's hashes (a mismatch is the machine's rounding, see ``build``)."""
-    from pidm_bench.data.api import DataHashWarning, load_training_set
-
     start = time.perf_counter()
     verdicts = []
     for split in TRAINING_SPLITS:
@@ -265,9 +197,6 @@ def info(directory: Path | None = None) -> list[dict]:
 def protocol_hashes(systems: list[str] | None = None) -> dict[str, str]:
     """``system/split/protocol`` -> the observation hash of every derived test set of the
     sweep grids (``pidm_bench.data.protocols.GRIDS``), drawn from the frozen truth."""
-    from pidm_bench.data.api import load_test_set
-    from pidm_bench.data.protocols import GRIDS
-
     return {
         f"{system}/{split}/{protocol}": load_test_set(system, split, protocol).sha256
         for system in systems or list(SYSTEM_NAMES)
@@ -280,8 +209,6 @@ def protocol_hashes(systems: list[str] | None = None) -> dict[str, str]:
 def freeze_protocols(directory: Path | None = None) -> Path:
     """Write ``protocols.json`` beside the manifest: the committed hash of every derived test
     set, against which each later derivation is checked."""
-    from pidm_bench.data.api import PROTOCOL_HASHES
-
     path = (directory or datasets_dir()) / PROTOCOL_HASHES
     path.write_text(json.dumps(protocol_hashes(), indent=1, sort_keys=True) + "\n")
     return path
@@ -289,8 +216,6 @@ def freeze_protocols(directory: Path | None = None) -> Path:
 
 def verify_protocols(directory: Path | None = None) -> list[str]:
     """One line per derived test set whose observations differ from ``protocols.json``."""
-    from pidm_bench.data.api import PROTOCOL_HASHES
-
     path = (directory or datasets_dir()) / PROTOCOL_HASHES
     if not path.is_file():
         return [f"{path}: missing; write it with 'pidm-bench datasets freeze-protocols'"]

@@ -8,10 +8,9 @@ import numpy as np
 import pandas as pd
 
 from pidm_bench.core.errors import BenchError
-from pidm_bench.render.aggregate import condition_stats
-from pidm_bench.render.formats import MISSING, fmt, mean_std, write_table
+from pidm_bench.render.formats import MISSING, fmt, mean_std
 from pidm_bench.science.statistics import significance_label
-from pidm_bench.store.results import Records, load_records, tree_clean
+from pidm_bench.store.results import Records, tree_clean
 from pidm_bench.systems import SYSTEM_NAMES
 
 ORACLE_MARK = " †"
@@ -148,47 +147,3 @@ def leaderboard_notes(
         *records.notes(),
         *dirty_note(records, require_clean),
     ]
-
-
-def write_leaderboard(
-    results_dir: Path, profile: str, out_dir: Path, reference: str = "pidm-dp", require_clean: bool = False
-) -> list[Path]:
-    """leaderboard.{md,tex} (the summary), leaderboard_conditions.{md,tex} (every condition),
-    leaderboard_stats.csv, and the static site around them (``pidm_bench.render.site``: its
-    HTML pages, figures and cost table)."""
-    # the site is built from this module's rows: imported here, not at the top, to keep the
-    # two modules importable in either order
-    from pidm_bench.render.grid import write_grid
-    from pidm_bench.render.site import write_site
-
-    records = load_records(results_dir, profile)
-    stats = condition_stats(records, reference)
-    notes = leaderboard_notes(records, results_dir, profile, reference, require_clean)
-    if stats.empty:
-        paths = write_table(
-            out_dir,
-            "leaderboard",
-            "pidm-bench leaderboard",
-            ["method"],
-            [],
-            notes + ["No results yet: run 'pidm-bench run --method M'."],
-            html=False,
-        )
-    else:
-        paths = write_table(
-            out_dir, "leaderboard", "pidm-bench leaderboard", *summary_rows(stats), notes, html=False
-        )
-        paths += write_table(
-            out_dir,
-            "leaderboard_conditions",
-            "pidm-bench leaderboard by condition",
-            *condition_rows(stats, reference),
-            notes,
-            html=False,
-        )
-        stats.to_csv(out_dir / "leaderboard_stats.csv", index=False)
-        paths.append(out_dir / "leaderboard_stats.csv")
-    paths += write_grid(results_dir, profile, out_dir)  # before the site, whose index links it
-    return paths + write_site(
-        results_dir, profile, out_dir, reference, records=records, stats=stats, notes=notes
-    )

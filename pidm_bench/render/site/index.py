@@ -13,8 +13,8 @@ import json
 from pathlib import Path
 
 from pidm_bench.data.protocols import get_protocol
+from pidm_bench.render.aggregate import load_cards
 from pidm_bench.render.formats import ASSETS, SITE_DATA, HtmlTable, write_index
-from pidm_bench.render.reproduction import load_cards
 from pidm_bench.render.site.inputs import SiteInputs
 from pidm_bench.render.site.leaderboard import summary_table
 from pidm_bench.render.site.page import Link, Links, Section, Table, Text

@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+import pidm_bench.render.site.figures as figures
 from pidm_bench.render.formats import MISSING, HtmlTable, fmt, write_table
 from pidm_bench.render.leaderboard import CONDITIONS, condition_rows, summary_rows
-from pidm_bench.render.site import figures
 from pidm_bench.render.site.inputs import SiteInputs, ablation_curves, method_label, slug
 from pidm_bench.render.site.page import Figure, Figures, Link, Links, Notes, Section, Table, write_page
 

@@ -17,11 +17,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+import pidm_bench.render.site.figures as figures
 from pidm_bench.data.api import load_test_set
 from pidm_bench.data.store import TestSet
 from pidm_bench.render.aggregate import truth_mle
 from pidm_bench.render.formats import HtmlTable, fmt
-from pidm_bench.render.site import figures
 from pidm_bench.render.site.inputs import SiteInputs, nearest_observation, read_card
 from pidm_bench.render.site.leaderboard import condition_table
 from pidm_bench.render.site.page import (
