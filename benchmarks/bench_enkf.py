@@ -1,12 +1,9 @@
-"""Speed and validation of the ensemble baselines (``enkf``, ``enkf-aug``, ``enks``).
+"""Validation of the ensemble baselines (``enkf``, ``enks``): the published scores and the
+choice of RK4 sub-steps. Their speed per trajectory is a benchmark of the performance
+suite (``benchmarks/test_bench_ensemble.py``, benchmarks/README.md).
 
-Plain script, three jobs:
+Plain script, two jobs:
 
-    python benchmarks/bench_enkf.py time [--systems all] [--trials 30]
-        reconstruction time per trajectory, 50 members x 1000 steps, trials batched as the
-        cpu profile batches them; needs no dataset (truth by fine RK4 from spun-up states,
-        the default protocol's observations). Target on 2 CPU cores: below 0.05 s per
-        trajectory for the 3-D systems (the paper reports 0.31 s for its EnKF).
     python benchmarks/bench_enkf.py validate [--cycles 4000] [--seeds 8]
         the published twin-experiment scores at full length (the test suite runs a
         shorter version): Sakov et al. 2012 Lorenz-63 and the smoother check of
@@ -23,17 +20,16 @@ import argparse
 import time
 
 import numpy as np
-from pidm_bench.methods.enkf import AugmentedEnKF, EnKF, EnKS
-from pidm_bench.methods.ensemble import Climatology
-from pidm_bench.methods.ensemble.twin import lorenz63_smoother_check, run_twin, sakov2012_lorenz63
 
 from pidm_bench.core.interface import ObservationBatch
 from pidm_bench.data.normalisation import Normalisation
 from pidm_bench.data.protocols import DEFAULT_PROTOCOL, get_protocol
-from pidm_bench.science.integrators import rk4_integrate
-from pidm_bench.systems import SYSTEM_NAMES, System, get_system
+from pidm_bench.methods.enkf import EnKF, EnKS
+from pidm_bench.methods.ensemble import Climatology
+from pidm_bench.methods.ensemble.twin import lorenz63_smoother_check, run_twin, sakov2012_lorenz63
+from pidm_bench.systems import System, get_system
 
-L, DT = 1000, 0.05
+DT = 0.05
 
 
 def observe(
@@ -54,54 +50,6 @@ def observe(
         seeds=np.arange(len(states)) + seed,
         true_params=params,
     )
-
-
-def synthetic_trajectories(system: System, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """``n`` trajectories of L steps at the training-range midpoint, from the initial box,
-    spun up for 700 steps (as the datasets drop their transient), truth by RK4 in 20
-    sub-steps; starts that escape (beyond the system's amplitude bound) are dropped, as the
-    data generator rejects them."""
-    rng = np.random.default_rng(seed)
-    box = np.asarray(system.initial_box)
-    x = rng.uniform(box[:, 0], box[:, 1], size=(3 * n, system.state_dim))
-    params = np.tile(system.midpoint_params(), (3 * n, 1))
-    out = np.empty((3 * n, 700 + L, system.state_dim))
-    with np.errstate(all="ignore"):
-        for k in range(700 + L):
-            out[:, k] = x
-            x = rk4_integrate(system.vector_field, x, params, DT, 20)
-    kept = np.flatnonzero(np.all(np.abs(out) < system.amplitude_bound, axis=(1, 2)))[:n]
-    if len(kept) < n:
-        raise RuntimeError(f"{system.name}: only {len(kept)} of {3 * n} synthetic starts stayed bounded")
-    return out[kept, 700:], params[kept]
-
-
-def time_methods(systems: list[str], trials: int) -> None:
-    for name in systems:
-        system = get_system(name)
-        states, params = synthetic_trajectories(system, trials + 20, seed=1)
-        norm = Normalisation.fit(states, params)
-        batch = observe(system, states[:trials], params[:trials], norm)
-        for cls in (EnKF, AugmentedEnKF, EnKS):
-            config = cls.default_config("cpu", system)
-            method = cls(system, config)
-            method.climatology = Climatology.from_trajectories(states[trials:], config["climatology_stride"])
-            size, wall, cpu, resets = config["batch_size"], 0.0, 0.0, 0
-            for start in range(0, trials, size):
-                part = _select(batch, slice(start, start + size))
-                t0, c0 = time.perf_counter(), time.process_time()
-                out = method.reconstruct(part)
-                wall += time.perf_counter() - t0
-                cpu += time.process_time() - c0
-                resets += sum(d["member_resets"] for d in out.diagnostics)
-            # CPU time is what the method costs on a core of its own; wall time on a shared
-            # machine is larger by the contention.
-            print(
-                f"{name:21s} {cls.name:8s} {config['members']} members x {L} steps, substeps "
-                f"{config['substeps']}, batches of {size}: {wall / trials:.4f} s wall, "
-                f"{cpu / trials:.4f} s CPU per trajectory ({trials} trials, {resets} member resets)",
-                flush=True,
-            )
 
 
 def validate(cycles: int, seeds: int) -> None:
@@ -171,29 +119,11 @@ def _spectral_radius(system: System, states: np.ndarray, params: np.ndarray) -> 
     return np.abs(np.linalg.eigvals(jac)).max(axis=-1)
 
 
-def _select(batch: ObservationBatch, idx: slice) -> ObservationBatch:
-    return ObservationBatch(
-        system=batch.system,
-        times=batch.times,
-        mask=batch.mask[idx],
-        y=batch.y[idx],
-        y_norm=batch.y_norm[idx],
-        noise_std=batch.noise_std,
-        noise_std_norm=batch.noise_std_norm,
-        normalisation=batch.normalisation,
-        seeds=batch.seeds[idx],
-        true_params=batch.true_params[idx],
-    )
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     jobs = parser.add_subparsers(dest="job", required=True)
-    t = jobs.add_parser("time")
-    t.add_argument("--systems", default="all")
-    t.add_argument("--trials", type=int, default=30)
     v = jobs.add_parser("validate")
     v.add_argument("--cycles", type=int, default=4000)
     v.add_argument("--seeds", type=int, default=8)
@@ -202,9 +132,7 @@ def main() -> None:
     s.add_argument("--substeps", type=int, nargs="+", default=[1, 2, 4, 8])
     s.add_argument("--val", type=int, default=30)
     args = parser.parse_args()
-    if args.job == "time":
-        time_methods(list(SYSTEM_NAMES) if args.systems == "all" else args.systems.split(","), args.trials)
-    elif args.job == "validate":
+    if args.job == "validate":
         validate(args.cycles, args.seeds)
     else:
         sweep(args.system, args.substeps, args.val)

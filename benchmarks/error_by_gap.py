@@ -18,7 +18,7 @@ import numpy as np
 from tabulate import tabulate
 
 from pidm_bench.data.api import load_validation_trials
-from pidm_bench.execution.batching import make_batch
+from pidm_bench.data.batching import make_batch
 from pidm_bench.systems import get_system
 from pidm_bench.tuning import fitted_cpu_method
 

@@ -28,9 +28,9 @@ import time
 
 import torch
 
-from pidm_bench.cli import parse_overrides
+from pidm_bench.cli.arguments import parse_overrides
 from pidm_bench.data.api import load_validation_trials
-from pidm_bench.execution.batching import make_batch
+from pidm_bench.data.batching import make_batch
 from pidm_bench.systems import get_system
 from pidm_bench.tuning import fitted_cpu_method, held_out_trials, rmse_per_trial
 

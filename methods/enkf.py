@@ -28,7 +28,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pidm_bench.methods.ensemble import Climatology, FilterResult, FilterSettings, rts_smooth, run_filter
 
 from pidm_bench.core.interface import (
     Capabilities,
@@ -37,6 +36,7 @@ from pidm_bench.core.interface import (
     Reconstruction,
     TrainingData,
 )
+from pidm_bench.methods.ensemble import Climatology, FilterResult, FilterSettings, rts_smooth, run_filter
 from pidm_bench.science.integrators import rk4_integrate
 from pidm_bench.systems import System
 from pidm_bench.systems.base import VectorField

@@ -2,6 +2,7 @@
 parameters from sparse, noisy observations, built around the PIDM-DP paper."""
 
 from importlib.metadata import PackageNotFoundError, version
+from typing import Any
 
 try:
     __version__ = version("pidm-bench")
@@ -11,7 +12,7 @@ except PackageNotFoundError:  # running from a source tree that is not installed
 __all__ = ["__version__", "evaluate"]
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> Any:
     # ``pidm_bench.evaluate`` without importing the runner for every ``import pidm_bench``
     # (method workers import the package too, and should start fast)
     if name == "evaluate":

@@ -1,25 +1,28 @@
 """The dynamics card: autograd Jacobians, the QR (Benettin) Lyapunov spectrum against
-published values, the Kaplan-Yorke dimension, regime labels and the written card."""
+published values, the Kaplan-Yorke dimension, regime labels, the written card and its typed
+reader."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
 from pidm_bench.data.api import load_test_set
+from pidm_bench.execution.dynamics import write_dynamics_cards
+from pidm_bench.render.dynamics import render_card
 from pidm_bench.science import dynamics
 from pidm_bench.science.dynamics import (
     SpectrumSettings,
-    canonical_starts,
     flow_jacobian,
     jacobian,
     kaplan_yorke_dimension,
     lyapunov_spectrum,
     regime,
-    write_dynamics_cards,
 )
 from pidm_bench.science.integrators import dp5_step
+from pidm_bench.store.dynamics_card import CardError, canonical_starts, load_card, parse_card
 from pidm_bench.systems import get_system
 
 LORENZ = get_system("lorenz63")
@@ -175,3 +178,29 @@ def test_written_card(tmp_path, monkeypatch):
     assert len(card["canonical"]["exponents"]) == 3 and card["literature"]["exponents"][0] == 0.906
     text = paths[1].read_text()
     assert "0.906" in text and "| id |" in text and "| ood |" in text
+    assert render_card(load_card(paths[0])) == text  # the Markdown is the typed card's
+
+
+COMMITTED = sorted((Path(__file__).resolve().parents[1] / "leaderboard" / "dynamics").glob("*.json"))
+
+
+@pytest.mark.parametrize("path", COMMITTED, ids=lambda p: p.stem)
+def test_committed_cards_read_back_as_written(path):
+    card = load_card(path)
+    assert card.to_json() == path.read_text()
+    assert render_card(card) == path.with_suffix(".md").read_text()
+
+
+def test_a_malformed_card_is_one_line_naming_the_file_and_the_fix(tmp_path):
+    text = COMMITTED[0].read_text()
+    path = tmp_path / "dynamics" / COMMITTED[0].name
+    bad = json.loads(text)
+    bad["splits"]["id"]["trials"][3]["label"] = "strange"
+    for broken in (json.dumps(bad), text[:-40], json.dumps({**bad, "extra": 1})):
+        with pytest.raises(CardError) as error:
+            parse_card(broken, path)
+        message = str(error.value)
+        assert "\n" not in message and message.startswith(f"{path}: ")
+        assert f"pidm-bench dynamics --system {path.stem} --out {tmp_path}" in message
+    with pytest.raises(CardError, match="splits.id.trials.3.label"):
+        parse_card(json.dumps(bad), path)

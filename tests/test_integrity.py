@@ -23,7 +23,8 @@ from pidm_bench.core.errors import DatasetError
 from pidm_bench.data.api import load_test_set
 from pidm_bench.data.manifest import load_manifest, manifest_path
 from pidm_bench.data.paths import datasets_dir
-from pidm_bench.execution.runner import RunSpec, run
+from pidm_bench.execution.runner import run
+from pidm_bench.execution.spec import RunSpec
 from pidm_bench.isolation import sandbox
 from pidm_bench.render.aggregate import condition_stats
 from pidm_bench.render.publish import write_leaderboard
@@ -248,15 +249,19 @@ def test_two_identical_runs_at_once_record_each_trial_once(results_dir, plugins,
     assert "another run is writing it" in err_first + err_second
 
 
-def _worker_processes() -> list[int]:
+def _worker_processes(tag: str) -> list[int]:
+    """The method workers started by the runs tagged ``tag`` (their environment has
+    PIDM_TEST_RUN=tag, inherited from the command): other tests' workers, running beside
+    this one, are not counted."""
     found = []
     for proc in Path("/proc").iterdir():
         if proc.name.isdigit():
             try:
                 cmdline = (proc / "cmdline").read_bytes()
+                environ = (proc / "environ").read_bytes().split(b"\0")
             except OSError:
                 continue
-            if b"pidm_bench.isolation.worker" in cmdline:
+            if b"pidm_bench.isolation.worker" in cmdline and f"PIDM_TEST_RUN={tag}".encode() in environ:
                 found.append(int(proc.name))
     return found
 
@@ -264,21 +269,27 @@ def _worker_processes() -> list[int]:
 def test_killing_a_workers_parent_stops_everything_and_a_rerun_duplicates_nothing(
     results_dir, plugins, hold_last_args
 ):
-    before = set(_worker_processes())
+    tag = {"PIDM_TEST_RUN": str(results_dir)}
     args = hold_last_args(10, 0.4, "--workers", "2", "--results", str(results_dir))
     args[args.index("rossler")] = "rossler,lorenz63"
-    parent = _cli(args)
+    parent = _cli(args, env_extra=tag)
     deadline = time.time() + 240
+    while time.time() < deadline and not _worker_processes(tag["PIDM_TEST_RUN"]):
+        time.sleep(0.1)
+    # without a worker seen alive, its absence after the kill would prove nothing
+    assert _worker_processes(tag["PIDM_TEST_RUN"]), "the run started no worker"
     while time.time() < deadline and len(_lines(results_dir)) < 4:
-        time.sleep(0.2)
+        time.sleep(0.1)
     parent.send_signal(signal.SIGKILL)
     parent.wait()
-    time.sleep(3)
+    deadline = time.time() + 30  # the workers die with their parent (isolation.lifetime)
+    while time.time() < deadline and _worker_processes(tag["PIDM_TEST_RUN"]):
+        time.sleep(0.1)
+    assert not _worker_processes(tag["PIDM_TEST_RUN"])  # no worker outlived its parent
     settled = len(_lines(results_dir))
-    time.sleep(2)
+    time.sleep(1)  # a writer left behind would add a line within a trial (0.4 s)
     assert len(_lines(results_dir)) == settled < 20  # nobody is writing any more
-    assert set(_worker_processes()) <= before
-    rerun = _cli(args)
+    rerun = _cli(args, env_extra=tag)
     rerun.communicate(timeout=300)
     keys = [(r["system"], r["trial"]) for r in _lines(results_dir)]
     assert len(keys) == len(set(keys)) == 20
@@ -313,6 +324,37 @@ def test_bad_records_are_named_counted_and_left_out_never_a_crash(results_dir, t
     assert "3 invalid record lines left out" in (tmp_path / "board" / "leaderboard.md").read_text()
     with pytest.warns(InvalidRecordWarning):  # the resume reruns the two trials it cannot count
         assert run(_spec(results_dir, "linear-interp", trials=3))["lorenz63"] == {"skipped": 1, "ok": 2}
+
+
+def test_a_malformed_record_is_refused_on_write_with_one_line_and_nothing_written(results_dir):
+    from pidm_bench.store.record_schema import trial_record
+    from pidm_bench.store.results import InvalidRecordError, ResultsFile
+
+    run(_spec(results_dir, "linear-interp", trials=1))
+    path = results_file(results_dir, "smoke", "linear-interp", "lorenz63", "id")
+    before = path.read_bytes()
+    good = json.loads(before.splitlines()[0])
+    fields = {k: v for k, v in good.items() if k != "schema_version"}
+    assert trial_record(**fields) == good  # the runner's records come from the one constructor
+    nan_ok = {**good["metrics"], "rmse_paper": float("nan")}
+    cases = [
+        (trial_record(**{**fields, "status": "maybe"}), r"status: Input should be 'ok', 'diverged' or"),
+        (trial_record(**{**fields, "trial": -1}), r"trial: Input should be greater than or equal to 0"),
+        (trial_record(**{**fields, "metrics": {}}), r"a ok trial needs a number for metrics\.rmse,"),
+        (trial_record(**{**fields, "metrics": nan_ok}), r"non-finite metrics\.rmse_paper"),
+        ({**good, "provenance": {"git_commit": "x"}}, r"provenance\.dataset_sha256: Field required"),
+        ({**good, "isolation": "vm"}, r"isolation: Input should be 'process', 'sandbox' or 'in-process'"),
+    ]
+    rf = ResultsFile(path)
+    for record, message in cases:
+        with pytest.raises(InvalidRecordError, match=message) as refused:
+            rf.append(record)
+        assert str(refused.value).startswith(f"{path}: refused to write an invalid record: ")
+        assert "\n" not in str(refused.value)
+        assert path.read_bytes() == before
+    assert not (path.parent / (path.name + ".torn")).exists()
+    rf.append({**good, "attempt": 2})  # a valid record still goes in
+    assert path.read_bytes().startswith(before) and len(load_records(results_dir)) == 2
 
 
 def test_duplicated_records_are_counted_once_with_a_warning(results_dir):
@@ -409,8 +451,8 @@ def test_the_hint_for_a_missing_frozen_file_restores_it():
 
     path = datasets_dir() / "rossler-id-obs10-noise05.parquet"
     hint = restore_hint(path)
-    if (datasets_dir().parents[1] / ".git").exists():
-        assert "git -C" in hint and "checkout -- pidm_bench/datasets/rossler-id-obs10-noise05.parquet" in hint
+    if (datasets_dir().parent / ".git").exists():  # a checkout: datasets/ at its root
+        assert "git -C" in hint and "checkout -- datasets/rossler-id-obs10-noise05.parquet" in hint
     else:
         assert "PIDM_BENCH_DATASETS" in hint
 

@@ -11,11 +11,17 @@ from pathlib import Path
 
 import pytest
 
+from pidm_bench.render.aggregate import condition_stats
 from pidm_bench.render.formats import write_table
 from pidm_bench.render.latex import PACKAGES, UNICODE_TO_LATEX, LatexEncodingError, escape, latex_table
-from pidm_bench.render.publish import write_leaderboard
+from pidm_bench.render.leaderboard import leaderboard_notes
+from pidm_bench.render.publish import write_leaderboard_tables
 from pidm_bench.render.reproduction import write_reproduction
 from pidm_bench.render.tables import write_tables
+from pidm_bench.store.results import load_records
+
+# one worker runs this module: its module fixtures are built once (pytest-xdist loadgroup)
+pytestmark = pytest.mark.xdist_group("latex")
 
 REPO = Path(__file__).resolve().parents[1]
 PDFLATEX = shutil.which("pdflatex")
@@ -154,8 +160,11 @@ def tex_files(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
         [f"note with {marks}", "second note"],
     )
     results = REPO / "leaderboard" / "results"
+    records = load_records(results, "cpu")  # the leaderboard's LaTeX alone: no site, no grid
+    stats = condition_stats(records, "pidm-dp")
+    notes = leaderboard_notes(records, results, "cpu", "pidm-dp", False)
     real = [
-        *write_leaderboard(results, "cpu", out),
+        *write_leaderboard_tables(stats, notes, out_dir=out, reference="pidm-dp"),
         *write_tables(results, "cpu", out),
         *write_reproduction(results, "cpu", out),
     ]

@@ -10,23 +10,26 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from pidm_bench.methods.common.torch_utils import torch_generator
-from pidm_bench.methods.pidm_dp.config import PAPER_CODE, TRAINING_KEYS, sampler_settings
-from pidm_bench.methods.pidm_dp.diffusion import Schedule, ddpm_step, predict_x0, strided_step, strided_steps
-from pidm_bench.methods.pidm_dp.guidance import GuidanceLoss, physics_residual, safe_gradient
-from pidm_bench.methods.pidm_dp.method import PIDMDP, DDPMPrior, PureAI
-from pidm_bench.methods.pidm_dp.sampler import GuidedSampler, SamplerSettings
-from pidm_bench.methods.pidm_dp.unet import UNet1D, count_parameters, halve
 
 from pidm_bench.core.interface import ObservationBatch, TrainingData
 from pidm_bench.data.api import TrainingSet
+from pidm_bench.data.batching import method_seed
 from pidm_bench.data.cache import trajectories
 from pidm_bench.data.generate import GeneratorSettings
 from pidm_bench.data.normalisation import Normalisation
 from pidm_bench.data.protocols import get_protocol
 from pidm_bench.data.splits import get_split
-from pidm_bench.execution.batching import method_seed
+from pidm_bench.methods.common.torch_utils import count_parameters, torch_generator
+from pidm_bench.methods.pidm_dp.config import PAPER_CODE, TRAINING_KEYS, sampler_settings
+from pidm_bench.methods.pidm_dp.diffusion import Schedule, ddpm_step, predict_x0, strided_step, strided_steps
+from pidm_bench.methods.pidm_dp.guidance import GuidanceLoss, physics_residual, safe_gradient
+from pidm_bench.methods.pidm_dp.method import PIDMDP, DDPMPrior, PureAI
+from pidm_bench.methods.pidm_dp.sampler import GuidedSampler, SamplerSettings
+from pidm_bench.methods.pidm_dp.unet import UNet1D, halve
 from pidm_bench.systems import get_system
+
+# one worker runs this module: its module fixtures are built once (pytest-xdist loadgroup)
+pytestmark = pytest.mark.xdist_group("pidm_dp")
 
 SYSTEM = get_system("lorenz63")
 N_TRAIN, N_VAL, N_TRIALS = 16, 8, 4
@@ -278,7 +281,7 @@ def test_a_quiet_run_silences_the_samplers_own_progress_bar(capfd, tmp_path, mon
     """The cpu profile's sampler shows a bar; a run under --quiet hands the method
     progress=False and the bar is gone, without changing the configuration's identity."""
     from pidm_bench.data.api import load_test_set
-    from pidm_bench.execution.batching import make_batch
+    from pidm_bench.data.batching import make_batch
     from pidm_bench.isolation.session import LoadRequest, MethodSession
 
     monkeypatch.setenv("PIDM_BENCH_CACHE", str(tmp_path / "cache"))  # the shipped checkpoint loads

@@ -12,7 +12,8 @@ import time
 import numpy as np
 import pytest
 
-from pidm_bench.execution.runner import RunSpec, run
+from pidm_bench.execution.runner import run
+from pidm_bench.execution.spec import RunSpec
 from pidm_bench.render.publish import write_leaderboard
 from pidm_bench.store.results import load_records
 
@@ -251,10 +252,9 @@ def test_paired_p_values_are_holm_adjusted_within_a_condition(results_dir):
 def test_a_whole_number_override_of_a_float_setting_names_the_profiles_configuration():
     """``--set dropout=0`` parses to the integer 0; the run must still hash (and reuse the
     cached model of) the profile's ``0.0``, while a real change hashes differently."""
-    from pidm_bench.methods.csdi import CSDI
-
-    from pidm_bench.cli import parse_overrides
+    from pidm_bench.cli.arguments import parse_overrides
     from pidm_bench.core.errors import ConfigError
+    from pidm_bench.methods.csdi import CSDI
     from pidm_bench.store.provenance import config_hash
     from pidm_bench.systems import get_system
 
@@ -295,7 +295,7 @@ def test_a_tree_is_dirty_for_its_code_but_not_for_the_official_records_it_append
 def test_a_plugins_new_release_or_class_version_reruns_its_trials_and_nothing_else_does():
     from dataclasses import replace
 
-    from pidm_bench.execution.runner import config_identity
+    from pidm_bench.execution.condition import config_identity
     from pidm_bench.isolation.session import MethodDescription
 
     released = MethodDescription(
@@ -311,17 +311,17 @@ def test_the_truths_mle_is_computed_once_per_test_set_and_process(results_dir, m
     """Every method scored on a test set in one process reuses the truth's Rosenstein MLE;
     the records carry the value the estimator gives on the true states."""
     from pidm_bench.data.api import load_test_set
-    from pidm_bench.execution import runner
+    from pidm_bench.science import truth
     from pidm_bench.science.lyapunov import max_lyapunov
 
-    monkeypatch.setattr(runner, "_MLE_TRUTH", {})
+    monkeypatch.setattr(truth, "_CACHE", {})
     calls = []
 
     def counted(states, dt, settings, windows=1):
         calls.append(1)
         return max_lyapunov(states, dt, settings, windows)
 
-    monkeypatch.setattr(runner, "max_lyapunov", counted)
+    monkeypatch.setattr(truth, "max_lyapunov", counted)
     run(_spec(results_dir))
     run(_spec(results_dir, method="cubic-spline"))
     assert len(calls) == 4  # once per trial, not once per trial and method
@@ -335,3 +335,22 @@ def test_the_truths_mle_is_computed_once_per_test_set_and_process(results_dir, m
             if r["method"] == method
         )
         assert [v for _, v in got] == expected
+
+
+def test_each_status_and_isolation_constant_names_one_value_of_its_literal():
+    from typing import get_args
+
+    from pidm_bench.core.kinds import (
+        DIVERGED,
+        FAILED,
+        IN_PROCESS,
+        ISOLATIONS,
+        OK,
+        PROCESS,
+        SANDBOX,
+        Isolation,
+        Status,
+    )
+
+    assert sorted((OK, DIVERGED, FAILED)) == sorted(get_args(Status))
+    assert sorted((PROCESS, SANDBOX, IN_PROCESS)) == sorted(ISOLATIONS) == sorted(get_args(Isolation))

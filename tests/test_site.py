@@ -33,6 +33,9 @@ from pidm_bench.render.site import figures
 from pidm_bench.render.site.build import write_site
 from pidm_bench.render.tables import write_tables
 
+# one worker runs this module: its module fixtures are built once (pytest-xdist loadgroup)
+pytestmark = pytest.mark.xdist_group("site")
+
 REPO = Path(__file__).resolve().parents[1]
 SYSTEMS = ["lorenz63", "rossler"]
 SAVED = ["linear-interp", "cubic-spline", "enkf-aug"]  # with --save-reconstructions

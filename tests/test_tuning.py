@@ -10,18 +10,18 @@ import numpy as np
 import optuna
 import pytest
 import torch
-from pidm_bench.methods.csdi.diffusion import QuadSchedule, sample
-from pidm_bench.methods.csdi.model import CSDINet
 
 import pidm_bench.data.api
 import pidm_bench.data.store
 from pidm_bench.cli import build_parser
+from pidm_bench.cli.tune import cmd_tune
 from pidm_bench.core.registry import get_method
-from pidm_bench.execution.batching import make_training_data
+from pidm_bench.core.search_space import Choice, FloatRange, IntRange, space_for, space_problems
+from pidm_bench.data.batching import make_training_data
+from pidm_bench.methods.csdi.diffusion import QuadSchedule, sample
+from pidm_bench.methods.csdi.model import CSDINet
 from pidm_bench.systems import SYSTEM_NAMES, get_system
 from pidm_bench.tuning.budget import EpochMonitor, OverCap, cpu_limit
-from pidm_bench.tuning.command import cmd_tune
-from pidm_bench.tuning.space import Choice, FloatRange, IntRange, space_for, space_problems
 from pidm_bench.tuning.study import run_study
 
 TUNED = ["pidm-dp", "csdi", "gru-ode", "esn"]

@@ -13,6 +13,7 @@ from collections.abc import Callable
 
 import numpy as np
 import torch
+
 from pidm_bench.methods.csdi.model import CSDINet
 from pidm_bench.methods.pidm_dp.diffusion import ddim_update, strided_steps
 

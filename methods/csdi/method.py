@@ -79,14 +79,14 @@ the samples.
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from pidm_bench.core.interface import Capabilities, Method, ObservationBatch, Reconstruction, TrainingData
+from pidm_bench.core.search_space import Choice, FloatRange, IntRange
 from pidm_bench.data.protocols import DEFAULT_PROTOCOL, get_protocol
-from pidm_bench.tuning.space import Choice, FloatRange, IntRange
+from pidm_bench.methods.common.network_state import OneNetworkState
 
 if TYPE_CHECKING:
     import torch
@@ -137,10 +137,11 @@ SEARCH_SPACE: dict[str, Any] = {
 }
 
 
-class CSDI(Method):
+class CSDI(OneNetworkState, Method):
     """CSDI imputation of the state channels; returns the samples and their median."""
 
     name = "csdi"
+    network_attribute = "net"
     version = "4"
     # partial observation: CSDI conditions on any set of observed entries
     capabilities = Capabilities(
@@ -255,6 +256,7 @@ class CSDI(Method):
         """Noise loss of clean windows (B, K, W) under random (or protocol) masks with noisy
         conditioning values; all randomness from the batch's own seed."""
         import torch
+
         from pidm_bench.methods.common.torch_utils import torch_generator
         from pidm_bench.methods.csdi.diffusion import noise_loss, protocol_cond_mask, random_cond_mask
 
@@ -273,6 +275,7 @@ class CSDI(Method):
 
     def fit(self, data: TrainingData) -> dict[str, Any]:
         import torch
+
         from pidm_bench.methods.common.torch_utils import TrainConfig, train
 
         c = self.config
@@ -313,20 +316,11 @@ class CSDI(Method):
             progress=self.progress,
         )
 
-    def save(self, directory: Path) -> None:
-        from pidm_bench.methods.common.torch_utils import save_module
-
-        save_module(self.net, directory)
-
-    def load(self, directory: Path) -> None:
-        from pidm_bench.methods.common.torch_utils import load_module
-
-        load_module(self.net, directory)
-
     def _impute(self, cond_values: torch.Tensor, cond_mask: torch.Tensor, seeds: np.ndarray) -> torch.Tensor:
         """Samples (B, S, K, L) in standardised units for B trials, window by window; trial b's
         noise comes from its own generator, so its samples do not depend on the batch."""
         import torch
+
         from pidm_bench.methods.common.torch_utils import torch_generator
         from pidm_bench.methods.csdi.diffusion import sample, window_owner, window_starts
 
@@ -360,11 +354,6 @@ class CSDI(Method):
         owner, pos = window_owner(length, window, starts)
         stitched = x.permute(2, 4, 0, 1, 3)[torch.as_tensor(owner), torch.as_tensor(pos)]  # (L, B, S, K)
         return stitched.permute(1, 2, 3, 0)
-
-    def parameter_count(self) -> int:
-        from pidm_bench.methods.common.torch_utils import count_parameters
-
-        return count_parameters(self.net)
 
     def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
         import torch

@@ -15,8 +15,9 @@ from __future__ import annotations
 import math
 
 import torch
-from pidm_bench.methods.common.torch_utils import sinusoidal_embedding
 from torch import nn
+
+from pidm_bench.methods.common.torch_utils import sinusoidal_embedding
 
 
 def _conv1x1(c_in: int, c_out: int, zero: bool = False) -> nn.Conv1d:

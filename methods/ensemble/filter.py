@@ -10,6 +10,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
 from pidm_bench.methods.ensemble.analysis import perturbed_obs_analysis
 from pidm_bench.methods.ensemble.smoother import rts_gain
 

@@ -10,9 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from pidm_bench.methods.ensemble.filter import FilterSettings, run_filter
 from pidm_bench.methods.ensemble.smoother import rts_smooth
-
 from pidm_bench.science.integrators import rk4_integrate
 from pidm_bench.systems.base import VectorField
 

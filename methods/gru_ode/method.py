@@ -30,14 +30,14 @@ only, as in the original (no smoothing pass).
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from pidm_bench.methods.common.observations import observe_split
 
 from pidm_bench.core.interface import Capabilities, Method, ObservationBatch, Reconstruction, TrainingData
-from pidm_bench.tuning.space import Choice, FloatRange, IntRange
+from pidm_bench.core.search_space import Choice, FloatRange, IntRange
+from pidm_bench.methods.common.network_state import OneNetworkState
+from pidm_bench.methods.common.observations import observe_split
 
 if TYPE_CHECKING:
     import torch
@@ -59,7 +59,7 @@ SEARCH_SPACE: dict[str, Any] = {
 }
 
 
-class GRUODE(Method):
+class GRUODE(OneNetworkState, Method):
     """GRU-ODE-Bayes forward filter; the reconstruction is its mean at every step."""
 
     name = "gru-ode"
@@ -183,21 +183,6 @@ class GRUODE(Method):
             desc=f"gru-ode {self.system.name}",
             progress=self.progress,
         )
-
-    def save(self, directory: Path) -> None:
-        from pidm_bench.methods.common.torch_utils import save_module
-
-        save_module(self.model, directory)
-
-    def load(self, directory: Path) -> None:
-        from pidm_bench.methods.common.torch_utils import load_module
-
-        load_module(self.model, directory)
-
-    def parameter_count(self) -> int:
-        from pidm_bench.methods.common.torch_utils import count_parameters
-
-        return count_parameters(self.model)
 
     def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
         import torch

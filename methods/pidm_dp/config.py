@@ -41,8 +41,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from pidm_bench.core.search_space import Choice, FloatRange, IntRange
 from pidm_bench.systems import System
-from pidm_bench.tuning.space import Choice, FloatRange, IntRange
 
 
 @dataclass(frozen=True)

@@ -12,13 +12,13 @@
 from __future__ import annotations
 
 import copy
-from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
-from pidm_bench.methods.pidm_dp.config import PROFILES, SEARCH_SPACE, TRAINING_KEYS, sampler_settings
 
 from pidm_bench.core.interface import Capabilities, Method, ObservationBatch, Reconstruction, TrainingData
+from pidm_bench.methods.common.network_state import OneNetworkState
+from pidm_bench.methods.pidm_dp.config import PROFILES, SEARCH_SPACE, TRAINING_KEYS, sampler_settings
 
 if TYPE_CHECKING:
     from pidm_bench.methods.pidm_dp.sampler import LossHook
@@ -40,7 +40,7 @@ def build_network(config: dict[str, Any], channels: int) -> UNet1D:
     )
 
 
-class PIDMDP(Method):
+class PIDMDP(OneNetworkState, Method):
     """PIDM-DP: guided reverse diffusion over the joint state + parameter tensor."""
 
     name = "pidm-dp"
@@ -80,9 +80,9 @@ class PIDMDP(Method):
 
     def fit(self, data: TrainingData) -> dict[str, Any]:
         import torch
-        from pidm_bench.methods.common.torch_utils import TrainConfig
+
+        from pidm_bench.methods.common.torch_utils import TrainConfig, count_parameters
         from pidm_bench.methods.pidm_dp.training import fit_network, joint_tensor
-        from pidm_bench.methods.pidm_dp.unet import count_parameters
 
         c = self.config
         train_set = data.load("train", int(c["n_train"]))
@@ -113,25 +113,11 @@ class PIDMDP(Method):
         facts["n_parameters"] = count_parameters(self.model)
         return facts
 
-    def save(self, directory: Path) -> None:
-        from pidm_bench.methods.common.torch_utils import save_module
-
-        save_module(self.model, directory)
-
-    def load(self, directory: Path) -> None:
-        from pidm_bench.methods.common.torch_utils import load_module
-
-        load_module(self.model, directory).to(self.device)
-
-    def parameter_count(self) -> int:
-        from pidm_bench.methods.common.torch_utils import count_parameters
-
-        return count_parameters(self.model)
-
     def reconstruct(self, batch: ObservationBatch, hook: LossHook | None = None) -> Reconstruction:
         """Sample one reconstruction per trial; ``hook`` rewrites the per-trial guidance
         loss (tests only: it exercises the non-finite skip and the exception fallback)."""
         import torch
+
         from pidm_bench.methods.common.torch_utils import torch_generator
         from pidm_bench.methods.pidm_dp.guidance import GuidanceLoss, physics_residual, split_joint
         from pidm_bench.methods.pidm_dp.sampler import GuidedSampler

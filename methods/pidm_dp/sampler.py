@@ -34,11 +34,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import torch
+from torch import nn
+from tqdm.auto import tqdm
+
 from pidm_bench.methods.pidm_dp.config import SamplerSettings
 from pidm_bench.methods.pidm_dp.diffusion import Schedule, ddpm_step, predict_x0, strided_step, strided_steps
 from pidm_bench.methods.pidm_dp.guidance import GuidanceLoss, physics_weight, safe_gradient
-from torch import nn
-from tqdm.auto import tqdm
 
 LossHook = Callable[[int, torch.Tensor], torch.Tensor]
 

@@ -8,11 +8,11 @@ from typing import Any
 
 import numpy as np
 import torch
-from pidm_bench.methods.common.torch_utils import TrainConfig, torch_generator, train
-from pidm_bench.methods.pidm_dp.diffusion import Schedule
 from torch import nn
 
 from pidm_bench.data.normalisation import Normalisation
+from pidm_bench.methods.common.torch_utils import TrainConfig, torch_generator, train
+from pidm_bench.methods.pidm_dp.diffusion import Schedule
 
 
 def joint_tensor(states: np.ndarray, params: np.ndarray, normalisation: Normalisation) -> torch.Tensor:

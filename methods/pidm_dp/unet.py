@@ -21,8 +21,9 @@ from collections.abc import Sequence
 
 import torch
 import torch.nn.functional as F
-from pidm_bench.methods.common.torch_utils import sinusoidal_embedding
 from torch import nn
+
+from pidm_bench.methods.common.torch_utils import sinusoidal_embedding
 
 GROUPS = 8  # GroupNorm groups (paper code: GroupNorm(8))
 
@@ -140,7 +141,3 @@ class UNet1D(nn.Module):
             for block in stage:
                 h = block(h, emb)
         return self.out(h)
-
-
-def count_parameters(module: nn.Module) -> int:
-    return sum(p.numel() for p in module.parameters())

@@ -26,12 +26,13 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from pidm_bench.data.normalisation import Normalisation
-from pidm_bench.systems import System
+if TYPE_CHECKING:  # annotations only: the interface names the types of the layers above
+    from pidm_bench.data.normalisation import Normalisation
+    from pidm_bench.systems import System
 
 PROFILES = ("smoke", "cpu", "paper")
 DEFAULT_PROFILE = "cpu"
@@ -208,7 +209,7 @@ class Method(ABC):
     # of ``fit_identity``, so changing one reuses the trained model instead of retraining
     sampling_keys: ClassVar[frozenset[str]] = frozenset()
     # what ``pidm-bench tune`` searches: configuration keys of the cpu profile mapped to
-    # ``pidm_bench.tuning.space`` specs (FloatRange, IntRange, Choice), with an optional
+    # ``pidm_bench.core.search_space`` specs (FloatRange, IntRange, Choice), with an optional
     # ``per_system`` table like the profiles'; empty: the method is not tuned
     search_space: ClassVar[dict[str, Any]] = {}
 

@@ -32,10 +32,6 @@ class MethodEntry:
     version: str
     entry_point: EntryPoint
 
-    @property
-    def builtin(self) -> bool:
-        return self.distribution == "pidm-bench"
-
     def load(self) -> type[Method]:
         """Import the method class; any failure becomes a one-line PluginError."""
         try:

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pidm_bench.core import guard
 from pidm_bench.core.errors import DatasetError, UnknownNameError
 from pidm_bench.data.cache import combined_hash, trajectories, trajectory_hash
 from pidm_bench.data.generate import GeneratorSettings, Trajectory
@@ -19,7 +20,6 @@ from pidm_bench.data.paths import cache_dir, datasets_dir, restore_hint, test_fi
 from pidm_bench.data.protocols import DEFAULT_PROTOCOL, get_protocol
 from pidm_bench.data.splits import TEST_SPLITS, TRAINING_SPLITS, get_split
 from pidm_bench.data.store import TestSet, observation_hash, read_test_set, write_test_set
-from pidm_bench.isolation import guard
 from pidm_bench.systems import System, get_system
 
 

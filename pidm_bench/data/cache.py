@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
+from pidm_bench.core import guard
 from pidm_bench.data.generate import GeneratorSettings, Trajectory, generate_trajectory
 from pidm_bench.data.paths import cache_dir
 from pidm_bench.data.splits import SPLITS, TEST_SPLITS, SplitSpec
-from pidm_bench.isolation import guard
 from pidm_bench.systems import get_system
 
 

@@ -32,7 +32,6 @@ from pidm_bench.data.normalisation import Normalisation
 
 DEFAULT_PROTOCOL = "obs10-noise05"
 _PATTERN = re.compile(r"^obs(\d{1,3})-noise(\d{2,3})(?:-(partial|irregular))?$")
-KINDS = ("full", "partial", "irregular")
 
 GRIDS: dict[str, list[str]] = {
     "sparsity-noise": [f"obs{d}-noise{n:02d}" for d in (2, 5, 10, 20) for n in (1, 5, 10, 20)],
@@ -40,6 +39,9 @@ GRIDS: dict[str, list[str]] = {
     "irregular": ["obs10-noise05-irregular"],
 }
 GRIDS["all"] = [p for grid in ("sparsity-noise", "partial", "irregular") for p in GRIDS[grid]]
+# the ID trials every protocol of a grid is run on (``pidm-bench sweep``'s default) and
+# rendered from (the first ones, so every point of the grid compares methods paired)
+GRID_TRIALS = 10
 
 
 @dataclass(frozen=True)

@@ -28,20 +28,24 @@ import pandas as pd
 
 from pidm_bench.core.errors import BenchError, UnknownNameError
 from pidm_bench.core.interface import DEFAULT_PROFILE, PROFILES, Method
+from pidm_bench.core.kinds import IN_PROCESS, ISOLATIONS, PROCESS, SANDBOX, Isolation
 from pidm_bench.data.paths import cache_dir, datasets_dir
 from pidm_bench.data.protocols import DEFAULT_PROTOCOL, get_protocol
 from pidm_bench.data.splits import TEST_SPLITS
-from pidm_bench.execution.runner import DEFAULT_RETRIES, RunSpec, run_all
+from pidm_bench.execution.runner import run_all
+from pidm_bench.execution.spec import DEFAULT_RETRIES, RunSpec
 from pidm_bench.store.results import DEFAULT_RESULTS, latest, load_records, records_frame
 from pidm_bench.systems import SYSTEM_NAMES
 
 MethodLike = str | type[Method] | Method
+# the devices a run can name (``check_device`` says whether this machine has it)
+DEVICE_PATTERN = re.compile(r"cpu|cuda(:\d+)?")
 
 
 def check_device(device: str) -> None:
     """``cpu``, or a CUDA device this machine has; otherwise a one-line error (torch is
     imported only when a GPU is asked for)."""
-    if not re.fullmatch(r"cpu|cuda(:\d+)?", device):
+    if not DEVICE_PATTERN.fullmatch(device):
         raise BenchError(f"{device!r} is not a device; use cpu, cuda or cuda:N")
     if device == "cpu":
         return
@@ -120,7 +124,7 @@ def run_spec(
     overrides: dict[str, Any] | None = None,
     results_dir: Path = DEFAULT_RESULTS,
     device: str = "cpu",
-    isolation: str | None = None,
+    isolation: Isolation | None = None,
     timeout_s: float | None = None,
     fit_timeout_s: float | None = None,
     retries: int = DEFAULT_RETRIES,
@@ -141,13 +145,15 @@ def run_spec(
         raise BenchError(f"trials={trials}: give a number of trials from 1 to {SPLITS['id'].size}")
     get_protocol(protocol)
     check_device(device)
-    if in_process_class is not None and isolation not in (None, "in-process"):
+    if in_process_class is not None and isolation not in (None, IN_PROCESS):
         raise BenchError(
             f"{in_process_class.__qualname__} cannot be imported by a worker (it is defined in __main__ or "
-            "a function); define it in a module, or use isolation='in-process'"
+            f"a function); define it in a module, or use isolation={IN_PROCESS!r}"
         )
-    isolation = isolation or ("in-process" if in_process_class is not None else "process")
-    if isolation == "sandbox":
+    isolation = isolation or (IN_PROCESS if in_process_class is not None else PROCESS)
+    if isolation not in ISOLATIONS:  # a caller from untyped code
+        raise UnknownNameError("isolation", str(isolation), list(ISOLATIONS))
+    if isolation == SANDBOX:
         sandbox.require()
     for value, what in ((batch_size, "batch_size"), (retries + 1, "retries + 1")):
         if value is not None and value < 1:

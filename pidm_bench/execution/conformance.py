@@ -16,9 +16,10 @@ import numpy as np
 
 from pidm_bench.core.errors import ConfigError
 from pidm_bench.core.interface import PROFILES
+from pidm_bench.core.kinds import PROCESS, SANDBOX
 from pidm_bench.core.registry import get_entry
 from pidm_bench.data.api import load_test_set
-from pidm_bench.execution.batching import make_batch
+from pidm_bench.data.batching import make_batch
 from pidm_bench.isolation import sandbox
 from pidm_bench.isolation.host import MethodFailure, make_host
 from pidm_bench.isolation.session import LoadRequest
@@ -46,7 +47,7 @@ def check_plugin(
     get_entry(name)
     system = get_system(system_name)
     if isolation is None:
-        isolation = "sandbox" if sandbox.probe()[0] else "process"
+        isolation = SANDBOX if sandbox.probe()[0] else PROCESS
     problems: list[str] = []
     notes: list[str] = [f"runs in isolation '{isolation}', every call limited to {timeout_s:g} s"]
     host = make_host(LoadRequest(name, profile, system_name), isolation)

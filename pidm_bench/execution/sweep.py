@@ -1,20 +1,18 @@
 """``pidm-bench sweep``: a method on a grid of observation protocols (``GRIDS`` in
 ``pidm_bench.data.protocols``): observed fraction x noise, partial observation, irregular
-times. Each protocol is one run of the method on the ID trials (10 by default), resumable
-like ``run``, with the protocol in every record; a protocol the method does not declare
-support for is skipped with a line, never failed."""
+times. Each protocol is one run of the method on the ID trials (by default the first
+``GRID_TRIALS``, 10), resumable like ``run``, with the protocol in every record; a protocol
+the method does not declare support for is skipped with a line, never failed."""
 
 from __future__ import annotations
 
 from typing import Any
 
 from pidm_bench.core.errors import UnknownNameError
-from pidm_bench.data.protocols import GRIDS, get_protocol
+from pidm_bench.data.protocols import GRID_TRIALS, GRIDS, get_protocol
 from pidm_bench.execution.api import MethodLike, run_spec
 from pidm_bench.execution.runner import run_all
 from pidm_bench.systems import SYSTEMS
-
-DEFAULT_TRIALS = 10
 
 
 def grid_protocols(grid: str) -> list[str]:
@@ -46,7 +44,7 @@ def protocol_rows() -> list[dict[str, str]]:
 def sweep(
     method: MethodLike | list[MethodLike],
     grid: str = "all",
-    trials: int = DEFAULT_TRIALS,
+    trials: int = GRID_TRIALS,
     workers: int | None = None,
     **options: Any,
 ) -> dict[str, dict[str, Any]]:

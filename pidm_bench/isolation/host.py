@@ -27,12 +27,14 @@ from typing import Any
 
 import numpy as np
 
+from pidm_bench.core import guard
 from pidm_bench.core.errors import BenchError, ConfigError
 from pidm_bench.core.interface import Method, ObservationBatch, Reconstruction
+from pidm_bench.core.kinds import IN_PROCESS, PROCESS, SANDBOX
 from pidm_bench.data.manifest import manifest_path
 from pidm_bench.data.paths import CACHE_ENV, DATASETS_ENV, cache_dir, datasets_dir
 from pidm_bench.data.splits import SPLITS, TEST_SPLITS
-from pidm_bench.isolation import guard, sandbox
+from pidm_bench.isolation import sandbox
 from pidm_bench.isolation.lifetime import die_with_parent
 from pidm_bench.isolation.session import (
     LoadRequest,
@@ -45,7 +47,6 @@ from pidm_bench.isolation.wire import Channel, ChannelClosed, ChannelTimeout, Pr
 from pidm_bench.isolation.worker import error_text
 from pidm_bench.systems import SYSTEM_NAMES
 
-ISOLATIONS = ("process", "sandbox", "in-process")
 # glibc hands a freed block of more than 128 KiB straight back to the kernel, and setting
 # any malloc tunable switches off its adaptive thresholds: so both are set. A torch method
 # frees and reallocates its activations (MBs each) at every layer of every sampler step,
@@ -124,10 +125,10 @@ class WorkerHost:
     """One method for one system in a worker process of its own."""
 
     def __init__(
-        self, request: LoadRequest, isolation: str = "process", results_dirs: list[Path] | None = None
+        self, request: LoadRequest, isolation: str = PROCESS, results_dirs: list[Path] | None = None
     ) -> None:
-        if isolation not in ("process", "sandbox"):
-            raise ValueError(f"WorkerHost runs 'process' or 'sandbox', not {isolation!r}")
+        if isolation not in (PROCESS, SANDBOX):
+            raise ValueError(f"WorkerHost runs {PROCESS!r} or {SANDBOX!r}, not {isolation!r}")
         self.request, self.isolation = request, isolation
         self.hidden = held_out_paths(results_dirs or [])
         self.private = Path(tempfile.mkdtemp(prefix="pidm-bench-worker-"))
@@ -150,7 +151,7 @@ class WorkerHost:
             if path.suffix == "" and not path.exists() and cache_dir() in path.parents:
                 path.mkdir(parents=True, exist_ok=True)
         argv = [sys.executable, "-m", "pidm_bench.isolation.worker"]
-        if self.isolation == "sandbox":
+        if self.isolation == SANDBOX:
             argv = sandbox.wrap(
                 argv,
                 hidden=self.hidden,
@@ -294,7 +295,7 @@ class InProcessHost:
     """The same calls on a method in this process (trusted code only: it shares the
     harness's memory). A timeout abandons the call on a daemon thread."""
 
-    isolation = "in-process"
+    isolation = IN_PROCESS
 
     def __init__(self, request: LoadRequest, cls: type[Method] | None = None) -> None:
         self.request, self.cls = request, cls
@@ -381,13 +382,13 @@ def call_with_timeout(fn: Any, args: tuple, timeout_s: float | None) -> Any:
 
 def make_host(
     request: LoadRequest,
-    isolation: str = "process",
+    isolation: str = PROCESS,
     results_dirs: list[Path] | None = None,
     cls: type[Method] | None = None,
 ) -> WorkerHost | InProcessHost:
-    """The host for ``isolation`` ('process', 'sandbox' or 'in-process')."""
-    if isolation == "in-process":
+    """The host for ``isolation`` (PROCESS, SANDBOX or IN_PROCESS)."""
+    if isolation == IN_PROCESS:
         return InProcessHost(request, cls)
-    if isolation == "sandbox":
+    if isolation == SANDBOX:
         sandbox.require()
     return WorkerHost(request, isolation, results_dirs)

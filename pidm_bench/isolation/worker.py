@@ -19,7 +19,7 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-from pidm_bench.isolation import guard
+from pidm_bench.core import guard
 from pidm_bench.isolation.wire import Channel, ChannelClosed
 
 

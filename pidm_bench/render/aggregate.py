@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
-
 import numpy as np
 import pandas as pd
 
+from pidm_bench.core.kinds import DIVERGED, FAILED
 from pidm_bench.science.statistics import holm, summarise, wilcoxon_paired
+from pidm_bench.store.dynamics_card import DynamicsCard
 from pidm_bench.store.results import SCORE, latest, records_frame
 
 # the interpolation floors: a method above the better of them on a condition is broken there
@@ -27,15 +26,15 @@ def condition_stats(records: list[dict], reference: str | None = None) -> pd.Dat
         return pd.DataFrame()
     rows = []
     for (method, system, split), g in frame.groupby(["method", "system", "split"], sort=False):
-        scored = g[g["status"] != "failed"]  # the trials that have metrics beyond the score
+        scored = g[g["status"] != FAILED]  # the trials that have metrics beyond the score
         s = summarise(g[SCORE].to_numpy(dtype=float))
         row = {
             "method": method,
             "system": system,
             "split": split,
             "n": int(len(g)),
-            "diverged": int((g["status"] == "diverged").sum()),
-            "failed": int((g["status"] == "failed").sum()),
+            "diverged": int((g["status"] == DIVERGED).sum()),
+            "failed": int((g["status"] == FAILED).sum()),
             "oracle": bool(g["oracle"].fillna(False).any()),
             **{f"rmse_{k}": v for k, v in s.as_dict().items() if k != "n"},
             "mle_reconstruction": _nanmean(scored, "m.mle_reconstruction"),
@@ -102,19 +101,11 @@ def condition_row(stats: pd.DataFrame, method: str, system: str, split: str) -> 
     return None if hit.empty else hit.iloc[0]
 
 
-def load_cards(out_dir: Path) -> dict[str, dict]:
-    """The dynamics cards rendered under ``out_dir`` (``dynamics/<system>.json``), by system."""
-    folder = Path(out_dir) / "dynamics"
-    return (
-        {p.stem: json.loads(p.read_text()) for p in sorted(folder.glob("*.json"))} if folder.is_dir() else {}
-    )
-
-
-def spectral_regimes(cards: dict[str, dict]) -> dict[tuple[str, str, int], str]:
+def spectral_regimes(cards: dict[str, DynamicsCard]) -> dict[tuple[str, str, int], str]:
     """(system, split, trial) -> the regime its Lyapunov spectrum gives (dynamics cards)."""
     return {
         (system, split, int(trial)): label
         for system, card in cards.items()
-        for split, labels in (card.get("labels") or {}).items()
+        for split, labels in card.labels.items()
         for trial, label in labels.items()
     }

@@ -4,9 +4,10 @@ whether the win is significant), the partial-observation error on the observed a
 unobserved channels apart, and the figure of RMSE against observed fraction (one line per
 method, a panel per system and noise level).
 
-Every point compares methods on the same trials (the first ``TRIALS`` ID trials, observed
-under that protocol), so the comparisons are paired; the paper's point obs10-noise05 is
-read from the official records' first ``TRIALS`` ID trials.
+Every point compares methods on the same trials (the first ``GRID_TRIALS`` ID trials of
+``pidm_bench.data.protocols``, observed under that protocol), so the comparisons are
+paired; the paper's point obs10-noise05 is read from the official records' first
+``GRID_TRIALS`` ID trials.
 """
 
 from __future__ import annotations
@@ -16,23 +17,22 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pidm_bench.data.protocols import GRIDS, get_protocol
+from pidm_bench.data.protocols import GRID_TRIALS, GRIDS, get_protocol
 from pidm_bench.render.formats import MISSING, Section, mean_std, write_document
-from pidm_bench.science.statistics import wilcoxon_paired
+from pidm_bench.science.statistics import ALPHA, wilcoxon_paired
 from pidm_bench.store.results import SCORE, latest, load_records, records_frame
 from pidm_bench.systems import SYSTEM_NAMES
 
-TRIALS = 10
 FRACTIONS = (0.02, 0.05, 0.10, 0.20)
 NOISES = (0.01, 0.05, 0.10, 0.20)
 
 
 def grid_frame(results_dir: Path, profile: str) -> pd.DataFrame:
-    """One row per method, system, protocol and trial of the grid (ID, the first TRIALS)."""
+    """One row per method, system, protocol and trial of the grid (ID, the first GRID_TRIALS)."""
     frame = latest(records_frame(load_records(results_dir, profile, protocol=None)))
     if frame.empty:
         return frame
-    frame = frame[(frame.split == "id") & (frame.trial < TRIALS) & frame.protocol.isin(GRIDS["all"])]
+    frame = frame[(frame.split == "id") & (frame.trial < GRID_TRIALS) & frame.protocol.isin(GRIDS["all"])]
     return frame.reset_index(drop=True)
 
 
@@ -56,13 +56,13 @@ def protocol_section(frame: pd.DataFrame, protocol: str) -> Section:
         f"{protocol}: {get_protocol(protocol).describe()}",
         ["system", *methods],
         rows,
-        [f"RMSE (paper scoring), mean ± std over the first {TRIALS} ID trials."],
+        [f"RMSE (paper scoring), mean ± std over the first {GRID_TRIALS} ID trials."],
     )
 
 
 def winners(frame: pd.DataFrame) -> pd.DataFrame:
     """Per system and protocol: the method with the lowest mean RMSE, the runner-up, the
-    paired Wilcoxon p of the two (a win with p >= 0.05 is not significant), and the best of
+    paired Wilcoxon p of the two (a win with p >= ALPHA is not significant), and the best of
     the methods that are not handed the truth (``oracle`` False)."""
     rows = []
     for (system, protocol), g in frame.groupby(["system", "protocol"]):
@@ -97,7 +97,7 @@ def winners(frame: pd.DataFrame) -> pd.DataFrame:
 
 
 def _significance(p: float) -> str:
-    return f"p = {p:.3g}" if np.isfinite(p) and p < 0.05 else f"not significant (p = {p:.2g})"
+    return f"p = {p:.3g}" if np.isfinite(p) and p < ALPHA else f"not significant (p = {p:.2g})"
 
 
 def winners_section(frame: pd.DataFrame, table: pd.DataFrame) -> Section:
@@ -137,8 +137,8 @@ def winners_section(frame: pd.DataFrame, table: pd.DataFrame) -> Section:
         ],
         rows,
         [
-            f"Over the first {TRIALS} ID trials; a win with p >= 0.05 is not significant: the two are "
-            "not shown to differ, which is not a showing that they are equal."
+            f"Over the first {GRID_TRIALS} ID trials; a win with p >= {ALPHA:g} is not significant: the two "
+            "are not shown to differ, which is not a showing that they are equal."
         ],
         f"The lowest mean RMSE on each system under each protocol, oracles included (handed the true "
         f"parameters: {oracles}); the last column ranks only the methods that are not.",

@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 
 from pidm_bench.core.errors import BenchError
+from pidm_bench.data.splits import TEST_SPLITS
 from pidm_bench.render.formats import MISSING, fmt, mean_std
 from pidm_bench.science.statistics import significance_label
 from pidm_bench.store.results import Records, tree_clean
@@ -16,7 +17,7 @@ from pidm_bench.systems import SYSTEM_NAMES
 ORACLE_MARK = " †"
 DIRTY_MARK = " ‡"
 FLOOR_MARK = " ▽"
-CONDITIONS = [(s, split) for s in SYSTEM_NAMES for split in ("id", "ood")]
+CONDITIONS = [(s, split) for s in SYSTEM_NAMES for split in TEST_SPLITS]
 
 
 def _method_label(name: str, oracle: bool, dirty: bool = False) -> str:

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pandas as pd
+
 from pidm_bench.render.aggregate import condition_stats
 from pidm_bench.render.formats import write_table
 from pidm_bench.render.grid import write_grid
@@ -14,17 +16,14 @@ from pidm_bench.render.site.build import write_site
 from pidm_bench.store.results import load_records
 
 
-def write_leaderboard(
-    results_dir: Path, profile: str, out_dir: Path, reference: str = "pidm-dp", require_clean: bool = False
+def write_leaderboard_tables(
+    stats: pd.DataFrame, notes: list[str], *, out_dir: Path, reference: str
 ) -> list[Path]:
-    """leaderboard.{md,tex} (the summary), leaderboard_conditions.{md,tex} (every condition),
-    leaderboard_stats.csv, and the static site around them (``pidm_bench.render.site``: its
-    HTML pages, figures and cost table)."""
-    records = load_records(results_dir, profile)
-    stats = condition_stats(records, reference)
-    notes = leaderboard_notes(records, results_dir, profile, reference, require_clean)
+    """leaderboard.{md,tex} (the summary), leaderboard_conditions.{md,tex} (every condition)
+    and leaderboard_stats.csv, from the records' statistics ``stats`` (p-values against
+    ``reference``) with ``notes`` under each table."""
     if stats.empty:
-        paths = write_table(
+        return write_table(
             out_dir,
             "leaderboard",
             "pidm-bench leaderboard",
@@ -33,20 +32,31 @@ def write_leaderboard(
             notes + ["No results yet: run 'pidm-bench run --method M'."],
             html=False,
         )
-    else:
-        paths = write_table(
-            out_dir, "leaderboard", "pidm-bench leaderboard", *summary_rows(stats), notes, html=False
-        )
-        paths += write_table(
-            out_dir,
-            "leaderboard_conditions",
-            "pidm-bench leaderboard by condition",
-            *condition_rows(stats, reference),
-            notes,
-            html=False,
-        )
-        stats.to_csv(out_dir / "leaderboard_stats.csv", index=False)
-        paths.append(out_dir / "leaderboard_stats.csv")
+    paths = write_table(
+        out_dir, "leaderboard", "pidm-bench leaderboard", *summary_rows(stats), notes, html=False
+    )
+    paths += write_table(
+        out_dir,
+        "leaderboard_conditions",
+        "pidm-bench leaderboard by condition",
+        *condition_rows(stats, reference),
+        notes,
+        html=False,
+    )
+    stats.to_csv(out_dir / "leaderboard_stats.csv", index=False)
+    return [*paths, out_dir / "leaderboard_stats.csv"]
+
+
+def write_leaderboard(
+    results_dir: Path, profile: str, out_dir: Path, reference: str = "pidm-dp", require_clean: bool = False
+) -> list[Path]:
+    """The leaderboard's tables (``write_leaderboard_tables``), the observation grid and the
+    static site around them (``pidm_bench.render.site``: its HTML pages, figures and cost
+    table)."""
+    records = load_records(results_dir, profile)
+    stats = condition_stats(records, reference)
+    notes = leaderboard_notes(records, results_dir, profile, reference, require_clean)
+    paths = write_leaderboard_tables(stats, notes, out_dir=out_dir, reference=reference)
     paths += write_grid(results_dir, profile, out_dir)  # before the site, whose index links it
     return paths + write_site(
         results_dir, profile, out_dir, reference, records=records, stats=stats, notes=notes

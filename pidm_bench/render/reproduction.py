@@ -20,15 +20,16 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
-from pidm_bench.render.aggregate import condition_row, condition_stats, load_cards
+from pidm_bench.render.aggregate import condition_row, condition_stats
 from pidm_bench.render.formats import MISSING, Section, fmt, write_document
 from pidm_bench.render.leaderboard import dirty_note
 from pidm_bench.render.verdict import HEADERS as VERDICT_HEADERS
 from pidm_bench.render.verdict import verdict_rows
-from pidm_bench.science.statistics import ddof1_std, equivalence_from_summary, summarise
+from pidm_bench.science.statistics import ALPHA, ddof1_std, equivalence_from_summary, summarise
+from pidm_bench.store.dynamics_card import load_cards
 from pidm_bench.store.results import latest, load_records, records_frame
 
-MARGIN = 0.25  # "agrees": within 25% of the published mean, by TOST at level 0.05
+MARGIN = 0.25  # "agrees": within 25% of the published mean, by TOST at level ALPHA
 
 # Which of our methods each paper column is, and the known differences (one footnote each).
 COLUMN_NOTES = {
@@ -77,9 +78,9 @@ GENERAL_NOTES = [
 ]
 AGREEMENT_NOTE = (
     f"Agreement: 'agrees' when two one-sided Welch tests put our mean within {MARGIN:.0%} of the paper's "
-    "(TOST p < 0.05); 'differs' when the 95% CI of the ratio ours / paper excludes 1; otherwise 'cannot "
-    "tell' (a non-significant difference is not agreement). The paper's trials are not ours, so no paired "
-    "test is possible."
+    f"(TOST p < {ALPHA:g}); 'differs' when the 95% CI of the ratio ours / paper excludes 1; otherwise "
+    "'cannot tell' (a non-significant difference is not agreement). The paper's trials are not ours, so no "
+    "paired test is possible."
 )
 
 
@@ -342,7 +343,7 @@ def write_reproduction(
         [
             "Effect sizes: ratio of mean RMSE over the same trials (< 1: the first method is more accurate) "
             "with a paired BCa bootstrap 95% CI; 'better' needs the CI below 1 and the paired Wilcoxon test "
-            "(Holm-adjusted within the claim) below 0.05.",
+            f"(Holm-adjusted within the claim) below {ALPHA:g}.",
             "Our pidm-dp, pure-ai, csdi, gru-ode and esn ran at the cpu profile, each tuned by the same "
             "procedure and budget on validation only (docs/tuning.md); enkf and enks are oracles (given the "
             "parameters); enkf-aug and enks-aug are not.",

@@ -9,19 +9,20 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from pidm_bench.data.splits import TEST_SPLITS
 from pidm_bench.render.ablation import ablation_rows
 from pidm_bench.render.aggregate import (
     SCORE,
     condition_row,
     condition_stats,
     latest,
-    load_cards,
     spectral_regimes,
     truth_mle,
 )
 from pidm_bench.render.formats import MISSING, fmt, mean_std, write_table
 from pidm_bench.render.leaderboard import dirty_note
 from pidm_bench.science.statistics import significance_label, summarise
+from pidm_bench.store.dynamics_card import DynamicsCard, load_cards
 from pidm_bench.store.results import load_records, records_frame
 from pidm_bench.systems import SYSTEM_NAMES, get_system
 
@@ -39,7 +40,7 @@ def rmse_table(
         headers.append(f"{compared} vs reference")
     rows = []
     for system in SYSTEM_NAMES:
-        for split in ("id", "ood"):
+        for split in TEST_SPLITS:
             row = [system, split]
             for m in methods:
                 c = condition_row(stats, m, system, split)
@@ -94,7 +95,7 @@ def sysid_rows(records: list[dict]) -> tuple[list[str], list[list[str]]]:
     rows = []
     for system in SYSTEM_NAMES:
         for name in get_system(system).param_names:
-            for split in ("id", "ood"):
+            for split in TEST_SPLITS:
                 cond = frame[(frame.system == system) & (frame.split == split)] if not frame.empty else frame
                 floor_col = f"m.mape_midpoint.{name}"
                 floor = float(np.nanmean(cond[floor_col])) if floor_col in cond and len(cond) else np.nan
@@ -131,7 +132,7 @@ def _truth(g: pd.DataFrame, name: str, estimates: np.ndarray) -> np.ndarray:
     return ts.params[g["trial"].to_numpy(dtype=int), j]
 
 
-def regime_rows(records: list[dict], cards: dict[str, dict]) -> tuple[list[str], list[list[str]]]:
+def regime_rows(records: list[dict], cards: dict[str, DynamicsCard]) -> tuple[list[str], list[list[str]]]:
     """Each condition broken down by the regime of its trials (from their Lyapunov spectra):
     mean RMSE (paper scoring) per method and regime, with the number of trials."""
     frame = latest(records_frame(records))
@@ -145,7 +146,7 @@ def regime_rows(records: list[dict], cards: dict[str, dict]) -> tuple[list[str],
         spectral=[regimes.get((r.system, r.split, int(r.trial))) for r in frame.itertuples()]
     )
     for system in SYSTEM_NAMES:
-        for split in ("id", "ood"):
+        for split in TEST_SPLITS:
             cond = frame[(frame.system == system) & (frame.split == split) & frame.spectral.notna()]
             for regime, g in cond.groupby("spectral"):
                 trials = g.trial.nunique()
@@ -216,7 +217,7 @@ def write_tables(results_dir: Path, profile: str, out_dir: Path, require_clean: 
         *rmse_table(soa_stats, SOA),
         rmse_common,
     )
-    for split in ("id", "ood"):
+    for split in TEST_SPLITS:
         paths += write_table(
             out_dir,
             f"lyapunov_{split}",

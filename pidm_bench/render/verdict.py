@@ -2,44 +2,58 @@
 records, one line each: holds, does not hold, or cannot tell from this suite, with the
 effect size and its 95% CI and the table that shows it.
 
+The claims are data (``pidm_bench/reference/claims.json``, read by
+:mod:`pidm_bench.render.claims`): their text, where they stand in the paper, the numbers
+they assert and the kind and parameters of the test that decides them. Here, one function
+per kind of test gathers the evidence from the records (:data:`KINDS`), and one rule
+ladder, :func:`decide`, turns any claim's evidence into its label and the reason for it.
+
 Effect sizes are ratios of mean RMSE over the same trials (``a / b`` < 1: ``a`` is the more
 accurate), with a paired BCa bootstrap CI; differences are judged by that CI and the paired
-Wilcoxon test (Holm-adjusted within a claim), never by a p-value alone. A published number
-is matched only by an equivalence test (TOST at a stated margin) or a ratio CI, never by a
-non-significant difference.
+Wilcoxon test (Holm-adjusted within a claim) at the significance level
+:data:`~pidm_bench.science.statistics.ALPHA`, never by a p-value alone. A published number
+is matched only by a CI that contains it, never by a non-significant difference.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import pandas as pd
 
-from pidm_bench.science.statistics import holm, paired_ratio, wilcoxon_paired
+from pidm_bench.data.splits import TEST_SPLITS
+from pidm_bench.render.ablation import ablation_label
+from pidm_bench.render.claims import (
+    AblationSuperiority,
+    ClaimSpec,
+    LyapunovCollapse,
+    LyapunovEquivalence,
+    PairedSuperiority,
+    ParameterMape,
+    PublishedFactor,
+    Spectrum,
+    Speed,
+    Stiffness,
+    StrongestNonOracle,
+    StrongestOf,
+    UpToFactor,
+    load_claims,
+)
+from pidm_bench.science.statistics import ALPHA, holm, paired_ratio, summarise, wilcoxon_paired
+from pidm_bench.store.dynamics_card import DynamicsCard
 from pidm_bench.store.results import SCORE
-from pidm_bench.systems import SYSTEM_NAMES
 
 HOLDS, FAILS, UNKNOWN = "holds", "does not hold", "cannot tell"
 MISSING_EFFECT = "—"
-STIFF_HYPER = [
-    ("rabinovich_fabrikant", "id"),
-    ("rabinovich_fabrikant", "ood"),
-    ("hyper5d", "id"),
-    ("hyper5d", "ood"),
-]
-ALL_CONDITIONS = [(s, split) for s in SYSTEM_NAMES for split in ("id", "ood")]
-LEARNED_BASELINES = ("csdi", "gru-ode", "esn")
-# a chaotic condition for the Lyapunov claims: the truth's mean Rosenstein estimate above this
-CHAOTIC_MLE = 0.05
-# the margin of "preserves the exponent": within 25% of the truth's
-MLE_MARGIN = 0.25
+HEADERS = ["claim of the paper", "where", "what we test", "effect (95% CI)", "verdict", "shown in"]
 
 
 @dataclass
 class Claim:
-    """One line of the verdict."""
+    """One line of the verdict, and the ladder's reason for its label (not a column)."""
 
     claim: str
     source: str
@@ -47,12 +61,158 @@ class Claim:
     effect: str
     verdict: str
     shown_in: str
+    reason: str = ""
+    id: str = ""
 
     def row(self) -> list[str]:
         return [self.claim, self.source, self.test, self.effect, self.verdict, self.shown_in]
 
 
-HEADERS = ["claim of the paper", "where", "what we test", "effect (95% CI)", "verdict", "shown in"]
+# --- evidence: what a test found on each of the units (conditions, points) it decides on
+
+
+@dataclass(frozen=True)
+class Contrast:
+    """A claimed difference: the ratio ``a / b`` with its CI and p-value (Holm-adjusted
+    within the claim; ``None``: judged by the CI alone), claimed below 1 (``lower``) or
+    above."""
+
+    label: str
+    ratio: float
+    low: float
+    high: float
+    p: float | None
+    expect: Literal["lower", "higher"]
+
+
+@dataclass(frozen=True)
+class Band:
+    """A claimed match: a ratio with its CI, claimed within 1 +- ``margin``."""
+
+    label: str
+    ratio: float
+    low: float
+    high: float
+    margin: float
+
+
+@dataclass(frozen=True)
+class Bound:
+    """A claimed bound: a value (with its CI where it has one; else ``low`` = ``high`` =
+    ``value``) ``below`` / ``at_most`` / ``at_least`` ``limit``. Where the bound cannot be
+    measured as the paper meant it (other hardware), ``refutes`` is False: a value on the
+    wrong side leaves it undecided."""
+
+    label: str
+    value: float
+    low: float
+    high: float
+    limit: float
+    side: Literal["below", "at_most", "at_least"]
+    refutes: bool = True
+
+    @classmethod
+    def point(cls, label: str, value: float, limit: float, side: str, refutes: bool = True) -> Bound:
+        return cls(label, value, value, value, limit, side, refutes)  # type: ignore[arg-type]
+
+
+Unit = Contrast | Band | Bound
+
+
+@dataclass(frozen=True)
+class Contains:
+    """A published number that the CI ``[low, high]`` of ``label`` must contain."""
+
+    value: float
+    low: float
+    high: float
+    label: str
+
+
+@dataclass(frozen=True)
+class Evidence:
+    """What a claim is decided on: ``needed`` units (of what: ``of``), those found, a
+    published number to contain, and why units are missing (``missing``)."""
+
+    needed: int
+    units: tuple[Unit, ...] = ()
+    contains: Contains | None = None
+    of: str = "conditions"
+    missing: str = "no records"
+
+
+SUPPORTS, CONTRADICTS, UNDECIDED = "supports", "contradicts", "undecided"
+
+
+def outcome(unit: Unit) -> str:
+    """The ladder's first rung: whether one unit supports the claim, contradicts it, or
+    leaves it undecided.
+
+    * a difference (:class:`Contrast`) supports when significant in the claimed direction
+      (the CI on that side of 1 and, unless judged by the CI alone, p < ALPHA); a claimed
+      advantage that the paired trials do not show contradicts the claim;
+    * a match (:class:`Band`) supports when the CI lies within the band, contradicts when
+      the CI excludes 1;
+    * a bound (:class:`Bound`) supports when the whole CI satisfies it, contradicts when
+      none of it does (unless it cannot refute).
+    """
+    if isinstance(unit, Contrast):
+        side = unit.high < 1 if unit.expect == "lower" else unit.low > 1
+        significant = side and (unit.p is None or unit.p < ALPHA)
+        return SUPPORTS if significant else CONTRADICTS
+    if isinstance(unit, Band):
+        if unit.low >= 1 - unit.margin and unit.high <= 1 + unit.margin:
+            return SUPPORTS
+        return CONTRADICTS if unit.low > 1 or unit.high < 1 else UNDECIDED
+    holds = {"below": lambda x: x < unit.limit, "at_most": lambda x: x <= unit.limit}.get(
+        unit.side, lambda x: x >= unit.limit
+    )
+    if holds(unit.low) and holds(unit.high):
+        return SUPPORTS
+    if not holds(unit.low) and not holds(unit.high) and unit.refutes:
+        return CONTRADICTS
+    return UNDECIDED
+
+
+@dataclass(frozen=True)
+class Decision:
+    label: str
+    reason: str
+
+
+def decide(evidence: Evidence) -> Decision:
+    """The rule ladder every claim goes down, first rung that applies:
+
+    1. fewer units found than the claim needs (or none): cannot tell;
+    2. a unit contradicts the claim: does not hold;
+    3. the CI that should contain a published number does not: does not hold;
+    4. a unit is undecided: cannot tell;
+    5. otherwise (every unit supports it, the published number inside): holds.
+    """
+    units, n = evidence.units, len(evidence.units)
+    if n == 0 or n < evidence.needed:
+        return Decision(UNKNOWN, f"{evidence.missing}: {n} of {evidence.needed} {evidence.of} to decide on")
+    outcomes = [outcome(u) for u in units]
+
+    def those(kind: str) -> list[str]:
+        return [u.label for u, o in zip(units, outcomes, strict=True) if o == kind]
+
+    if against := those(CONTRADICTS):
+        return Decision(FAILS, f"contradicted on {len(against)} of {n} {evidence.of}: {', '.join(against)}")
+    c = evidence.contains
+    if c is not None and not c.low <= c.value <= c.high:
+        return Decision(
+            FAILS, f"the published {c.value:g} lies outside {c.label} [{c.low:.2f}, {c.high:.2f}]"
+        )
+    if undecided := those(UNDECIDED):
+        return Decision(
+            UNKNOWN, f"undecided on {len(undecided)} of {n} {evidence.of}: {', '.join(undecided)}"
+        )
+    inside = f", its CI containing the published {c.value:g}" if c is not None else ""
+    return Decision(HOLDS, f"shown on all {n} {evidence.of}{inside}")
+
+
+# --- paired comparisons on the records ---------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -73,6 +233,9 @@ class Paired:
 
     def text(self) -> str:
         return f"{self.label} {self.ratio:.2f} [{self.low:.2f}, {self.high:.2f}]"
+
+    def contrast(self, expect: Literal["lower", "higher"], with_p: bool = True) -> Contrast:
+        return Contrast(self.label, self.ratio, self.low, self.high, self.p if with_p else None, expect)
 
 
 def _short(system: str) -> str:
@@ -99,9 +262,8 @@ def paired(
     return Paired(system, split, ratio, low, high, wilcoxon_paired(x, y), len(common))
 
 
-def _compare(frame: pd.DataFrame, a: str, b: str, conditions: Sequence[tuple[str, str]]) -> list[Paired]:
-    found = [paired(frame, a, b, s, split) for s, split in conditions]
-    results = [p for p in found if p is not None]
+def _adjusted(results: list[Paired]) -> list[Paired]:
+    """The same comparisons with their p-values Holm-adjusted together."""
     adjusted = holm([p.p for p in results])
     return [
         Paired(p.system, p.split, p.ratio, p.low, p.high, q, p.n)
@@ -109,13 +271,18 @@ def _compare(frame: pd.DataFrame, a: str, b: str, conditions: Sequence[tuple[str
     ]
 
 
+def _compare(frame: pd.DataFrame, a: str, b: str, conditions: Sequence[tuple[str, str]]) -> list[Paired]:
+    found = [paired(frame, a, b, s, split) for s, split in conditions]
+    return _adjusted([p for p in found if p is not None])
+
+
 def _better(p: Paired) -> bool:
-    """``a`` significantly more accurate: the ratio CI below 1 and the (Holm) test below 0.05."""
-    return p.high < 1 and p.p < 0.05
+    """``a`` significantly more accurate (the ladder's rule for a claimed difference)."""
+    return outcome(p.contrast("lower")) == SUPPORTS
 
 
 def _worse(p: Paired) -> bool:
-    return p.low > 1 and p.p < 0.05
+    return outcome(p.contrast("higher")) == SUPPORTS
 
 
 def _tally(results: list[Paired]) -> str:
@@ -126,389 +293,370 @@ def _tally(results: list[Paired]) -> str:
     return f"better on {better}, worse on {worse}, tied on {len(results) - better - worse} of {len(results)}"
 
 
-def _effects(results: list[Paired], who: str = "", limit: int = 4) -> str:
-    """The first ``limit`` effects and the tally of all, or a dash without paired records."""
-    if not results:
-        return MISSING_EFFECT
-    shown = "; ".join(p.text() for p in results[:limit])
-    return shown + ("; ..." if len(results) > limit else "") + f"; {who}{_tally(results)}"
+def _listed(texts: list[str], limit: int, more: bool = True) -> str:
+    """The first ``limit`` texts, and "..." when there are more."""
+    return "; ".join(texts[:limit]) + ("; ..." if more and len(texts) > limit else "")
 
 
-def claim_beats_enkf_on_stiff_and_hyperchaotic(frame: pd.DataFrame) -> Claim:
-    results = _compare(frame, "pidm-dp", "enkf", STIFF_HYPER)
-    aug = _compare(frame, "pidm-dp", "enkf-aug", STIFF_HYPER)
-    if len(results) < len(STIFF_HYPER):
-        verdict = UNKNOWN
-    else:
-        verdict = HOLDS if all(_better(p) for p in results) else FAILS
-    return Claim(
-        "PIDM-DP decisively outperforms the EnKF on the stiff (Rabinovich-Fabrikant) and hyperchaotic "
-        "(Hyper5D) systems",
-        "abstract; Table grand summary; conclusion",
-        "RMSE ratio pidm-dp / enkf (the text's oracle EnKF), paired over 30 trials, Holm over the 4 "
-        f"conditions; against enkf-aug (the code's EnKF): {_tally(aug)}",
-        _effects(results, "pidm-dp "),
-        verdict,
-        "tables/grand_summary",
-    )
+# --- the evidence of each kind of test ----------------------------------------------------
 
 
-def claim_rf_ood_factor(frame: pd.DataFrame) -> Claim:
-    p = paired(frame, "enkf", "pidm-dp", "rabinovich_fabrikant", "ood")
+@dataclass(frozen=True)
+class Inputs:
+    """What the verdict reads: the latest per-trial records, the ablation's and the
+    dynamics cards by system."""
+
+    frame: pd.DataFrame
+    ablation: pd.DataFrame
+    cards: dict[str, DynamicsCard]
+
+
+Fields = dict[str, str]
+Gather = Callable[..., tuple[Evidence, Fields]]
+
+
+def _conditions_evidence(results: list[Paired], expect: str, needed: int, **kw) -> Evidence:
+    return Evidence(needed, tuple(p.contrast(expect) for p in results), **kw)  # type: ignore[arg-type]
+
+
+def evidence_paired_superiority(
+    t: PairedSuperiority, spec: ClaimSpec, data: Inputs
+) -> tuple[Evidence, Fields]:
+    """``a`` against ``b`` on each of the claim's conditions, Holm over them."""
+    results = _compare(data.frame, t.a, t.b, t.conditions())
+    fields = {"effects": _listed([p.text() for p in results], 4), "tally": _tally(results)}
+    if t.also_against:
+        fields["also_tally"] = _tally(_compare(data.frame, t.a, t.also_against, t.conditions()))
+    if t.tally_on:
+        wide = [(s, split) for s in t.tally_on.systems for split in t.tally_on.splits]
+        fields["wide_tally"] = _tally(_compare(data.frame, t.a, t.b, wide))
+    return _conditions_evidence(results, "lower", len(t.conditions())), fields
+
+
+def evidence_published_factor(t: PublishedFactor, spec: ClaimSpec, data: Inputs) -> tuple[Evidence, Fields]:
+    """``a / b`` on one condition, and the published factor it should contain."""
+    factor = spec.number(t.contains)
+    p = paired(data.frame, t.a, t.b, t.system, t.split)
     if p is None:
-        return Claim(
-            "3.2x lower RMSE than the EnKF on Rabinovich-Fabrikant OOD", "abstract", "", "", UNKNOWN, ""
-        )
-    holds = p.low > 1 and p.p < 0.05 and p.low <= 3.2 <= p.high
-    verdict = HOLDS if holds else FAILS
-    return Claim(
-        "On Rabinovich-Fabrikant OOD, PIDM-DP's RMSE is 3.2x lower than the EnKF's (0.1097 vs 0.3561)",
-        "abstract; contributions; conclusion",
-        "RMSE ratio enkf / pidm-dp on RF OOD: holds if the CI excludes 1 and contains 3.2",
-        f"{p.ratio:.2f} [{p.low:.2f}, {p.high:.2f}], Wilcoxon p = {p.p:.2g}",
-        verdict,
-        "tables/grand_summary",
-    )
+        return Evidence(1, of="condition"), {}
+    fields = {"ratio": f"{p.ratio:.2f}", "low": f"{p.low:.2f}", "high": f"{p.high:.2f}", "p": f"{p.p:.2g}"}
+    expect = "higher" if factor > 1 else "lower"
+    return Evidence(1, (p.contrast(expect),), Contains(factor, p.low, p.high, p.label), "condition"), fields
 
 
-def claim_over_unconstrained(frame: pd.DataFrame, baseline: str, published: float) -> Claim:
-    results = [p for s, split in ALL_CONDITIONS if (p := paired(frame, baseline, "pidm-dp", s, split))]
+def evidence_up_to_factor(t: UpToFactor, spec: ClaimSpec, data: Inputs) -> tuple[Evidence, Fields]:
+    """``a / b`` on every condition (Holm), and the largest ratio's CI against the published
+    "up to" factor."""
+    results = _compare(data.frame, t.a, t.b, t.conditions())
     if not results:
-        return Claim(f"up to {published}x over the unconstrained diffusion", "abstract", "", "", UNKNOWN, "")
+        return Evidence(len(t.conditions())), {}
     best = max(results, key=lambda p: p.ratio)
-    better = sum(p.low > 1 and p.p < 0.05 for p in results)
-    verdict = HOLDS if better == len(results) and best.low <= published <= best.high else FAILS
-    return Claim(
-        f"RMSE improvements of up to {published}x over an unconstrained diffusion baseline",
-        "abstract; conclusion (up to 15x)",
-        f"RMSE ratio {baseline} / pidm-dp on every condition ({baseline}: "
-        + (
-            "the unguided prior, what the paper's code ran)"
-            if baseline == "ddpm-prior"
-            else "data guidance only)"
-        ),
-        f"largest {best.text()}; pidm-dp better on {better} of {len(results)} conditions",
-        verdict,
-        "tables/grand_summary",
-    )
+    contains = Contains(spec.number(t.contains), best.low, best.high, f"the largest ratio ({best.label})")
+    evidence = _conditions_evidence(results, "higher", len(t.conditions()), contains=contains)
+    return evidence, {"largest": best.text()}
 
 
-def claim_physics_necessary(frame: pd.DataFrame) -> Claim:
-    results = _compare(frame, "pidm-dp", "pure-ai", STIFF_HYPER)
-    everywhere = _compare(frame, "pidm-dp", "pure-ai", ALL_CONDITIONS)
-    if len(results) < len(STIFF_HYPER):
-        verdict = UNKNOWN
-    else:
-        verdict = HOLDS if all(_better(p) for p in results) else FAILS
-    return Claim(
-        "The physics constraint is necessary for reliable reconstruction of stiff and hyperchaotic "
-        "trajectories",
-        "conclusion",
-        "RMSE ratio pidm-dp / pure-ai (the same network and data guidance, without the DP-RK45 term) on RF "
-        f"and Hyper5D; on all 10 conditions pidm-dp is {_tally(everywhere)}",
-        _effects(results),
-        verdict,
-        "tables/grand_summary",
-    )
-
-
-def claim_any_positive_weight(ablation: pd.DataFrame, method: str = "pidm-dp") -> Claim:
-    from pidm_bench.render.ablation import ablation_label
-
-    zero = ablation_label(method, 0.0)
-    rows = []
-    for system in SYSTEM_NAMES:
-        for lam in (0.5, 1.0, 2.0, 5.0):
+def evidence_ablation_superiority(
+    t: AblationSuperiority, spec: ClaimSpec, data: Inputs
+) -> tuple[Evidence, Fields]:
+    """Each positive weight against weight 0, per system: the ablation's (system, lambda)
+    points."""
+    zero = ablation_label(t.method, t.baseline)
+    points = []
+    for system, split in t.conditions():
+        for lam in t.lambdas:
             p = (
-                paired(ablation, ablation_label(method, lam), zero, system, "id")
-                if not ablation.empty
+                paired(data.ablation, ablation_label(t.method, lam), zero, system, split)
+                if not data.ablation.empty
                 else None
             )
             if p is not None:
-                rows.append((system, lam, p))
-    if not rows:
-        return Claim("any positive physics weight helps", "ablation", "", "", UNKNOWN, "tables/ablation")
-    helped = [(s, lam, p) for s, lam, p in rows if p.ratio < 1]
-    hurt = [(s, lam, p) for s, lam, p in rows if p.ratio >= 1]
-    clearly = sum(p.high < 1 for _, _, p in rows)
-    if not hurt and clearly == len(rows):
-        verdict = HOLDS
-    elif hurt:
-        verdict = FAILS
-    else:
-        verdict = UNKNOWN
-    worst = max(rows, key=lambda r: r[2].ratio)
-    return Claim(
-        "Any positive physics weight gives an immediate, substantial improvement over lambda = 0",
-        "Table ablation; section ablation",
-        "RMSE ratio lambda > 0 / lambda = 0 (ours keeps the data guidance at 0), N = 5 ID trials per system",
-        f"lower at {len(helped)} of {len(rows)} (system, lambda) points, CI below 1 at {clearly}; worst "
-        f"{_short(worst[0])} lambda = {worst[1]:g}: {worst[2].ratio:.2f} [{worst[2].low:.2f}, "
-        f"{worst[2].high:.2f}]",
-        verdict,
-        "tables/ablation",
-    )
-
-
-def claim_system_identification(frame: pd.DataFrame) -> Claim:
-    from pidm_bench.science.statistics import summarise
-
-    g = frame[(frame.method == "pidm-dp") & (frame.system == "lorenz63") & (frame.split == "id")]
-    if g.empty or "m.mape.rho" not in g:
-        return Claim("implicit system identification: rho at 5.3% MAPE", "abstract", "", "", UNKNOWN, "")
-    s = summarise(g["m.mape.rho"].to_numpy(dtype=float))
-    floor = float(np.nanmean(g["m.mape_midpoint.rho"].to_numpy(dtype=float)))
-    aug = frame[(frame.method == "enkf-aug") & (frame.system == "lorenz63") & (frame.split == "id")]
-    aug_mape = float(np.nanmean(aug["m.mape.rho"])) if "m.mape.rho" in aug and len(aug) else float("nan")
-    informative = s.ci_high < floor
-    verdict = HOLDS if informative and s.ci_low <= 5.3 <= s.ci_high else FAILS
-    return Claim(
-        "The joint state-parameter representation recovers the Rayleigh number with 5.3% MAPE from 10% "
-        "observations",
-        "abstract; Table sysid",
-        "pidm-dp's rho MAPE on Lorenz-63 ID with its bootstrap CI, against the midpoint floor "
-        f"({floor:.1f}%) and "
-        f"enkf-aug ({aug_mape:.1f}%); holds if below the floor and the CI contains 5.3",
-        f"{s.mean:.1f}% [{s.ci_low:.1f}, {s.ci_high:.1f}]",
-        verdict,
-        "tables/sysid",
-    )
-
-
-def _mle_ratio(
-    frame: pd.DataFrame, method: str, system: str, split: str
-) -> tuple[float, float, float] | None:
-    g = frame[(frame.method == method) & (frame.system == system) & (frame.split == split)]
-    if len(g) < 2 or "m.mle_reconstruction" not in g:
-        return None
-    rec, truth = g["m.mle_reconstruction"].to_numpy(dtype=float), g["m.mle_truth"].to_numpy(dtype=float)
-    if np.nanmean(truth) < CHAOTIC_MLE:
-        return None
-    return paired_ratio(rec, truth)
-
-
-def claim_lyapunov(frame: pd.DataFrame, method: str, preserved: bool) -> Claim:
-    results = [(s, split, r) for s, split in ALL_CONDITIONS if (r := _mle_ratio(frame, method, s, split))]
-    if not results:
-        return Claim(f"{method} Lyapunov", "", "", "", UNKNOWN, "tables/lyapunov_id")
-    text = "; ".join(
-        f"{_short(s)} {split} {r[0]:.2f} [{r[1]:.2f}, {r[2]:.2f}]" for s, split, r in results[:4]
-    )
-    within = sum(r[1] >= 1 - MLE_MARGIN and r[2] <= 1 + MLE_MARGIN for _, _, r in results)
-    below = sum(r[2] < 1 for _, _, r in results)
-    if preserved:
-        verdict = HOLDS if within == len(results) else (FAILS if below else UNKNOWN)
-        return Claim(
-            "Topological validation: PIDM-DP preserves the chaotic invariant measure (its maximal Lyapunov "
-            "exponent matches the truth's)",
-            "abstract; section Lyapunov",
-            "ratio of the Rosenstein MLE of the reconstruction to the truth's, paired, on the "
-            f"{len(results)} "
-            f"conditions whose truth is chaotic (MLE > {CHAOTIC_MLE}); equivalent if the CI lies within "
-            f"1 +- {MLE_MARGIN}",
-            f"{text}; within the margin on {within}, below the truth on {below}",
-            verdict,
-            "tables/lyapunov_id",
+                points.append((system, lam, p))
+    needed = len(t.conditions()) * len(t.lambdas)
+    if not points:
+        return Evidence(needed, of="(system, lambda) points", missing="no ablation records"), {}
+    adjusted = _adjusted([p for _, _, p in points]) if t.wilcoxon else [p for _, _, p in points]
+    units = tuple(
+        Contrast(
+            f"{_short(s)} lambda = {lam:g}", p.ratio, p.low, p.high, p.p if t.wilcoxon else None, "lower"
         )
-    collapsed = sum(r[2] < 0.5 for _, _, r in results)
-    verdict = HOLDS if collapsed == len(results) else (FAILS if collapsed == 0 else UNKNOWN)
-    return Claim(
-        "The unconstrained model suffers Lyapunov collapse (near-zero exponents: smooth periodic orbits)",
-        "conclusion; section Lyapunov",
-        f"the same ratio for {method}: collapse if the CI lies below 0.5",
-        f"{text}; collapsed on {collapsed} of {len(results)}",
-        verdict,
-        "tables/lyapunov_id",
+        for (s, lam, _), p in zip(points, adjusted, strict=True)
     )
+    s, lam, w = max(points, key=lambda r: r[2].ratio)
+    fields = {
+        "lower": str(sum(p.ratio < 1 for _, _, p in points)),
+        "worst": f"{_short(s)} lambda = {lam:g}: {w.ratio:.2f} [{w.low:.2f}, {w.high:.2f}]",
+    }
+    return Evidence(needed, units, of="(system, lambda) points"), fields
 
 
-def claim_beats_learned_baselines(frame: pd.DataFrame) -> Claim:
-    lines, wins, tested = [], 0, 0
-    for system, split in ALL_CONDITIONS:
+def evidence_parameter_mape(t: ParameterMape, spec: ClaimSpec, data: Inputs) -> tuple[Evidence, Fields]:
+    """The method's MAPE of the parameter with its CI, below the midpoint floor, and the
+    published MAPE it should contain."""
+    frame = data.frame
+    column, floor_column = f"m.mape.{t.parameter}", f"m.mape_midpoint.{t.parameter}"
+    g = frame[(frame.method == t.method) & (frame.system == t.system) & (frame.split == t.split)]
+    other = frame[(frame.method == t.compare) & (frame.system == t.system) & (frame.split == t.split)]
+    other_mape = float(np.nanmean(other[column])) if column in other and len(other) else float("nan")
+    floor = (
+        float(np.nanmean(g[floor_column].to_numpy(dtype=float))) if floor_column in g and len(g) else np.nan
+    )
+    fields = {k: f"{x:.1f}" for k, x in (("floor", floor), ("other", other_mape)) if np.isfinite(x)}
+    if g.empty or column not in g or not np.isfinite(floor):
+        return Evidence(1, of="estimate", missing=f"no {t.parameter} MAPE with its floor"), fields
+    s = summarise(g[column].to_numpy(dtype=float))
+    fields |= {"mean": f"{s.mean:.1f}", "low": f"{s.ci_low:.1f}", "high": f"{s.ci_high:.1f}"}
+    unit = Bound(f"{t.parameter} MAPE below the midpoint floor", s.mean, s.ci_low, s.ci_high, floor, "below")
+    contains = Contains(spec.number(t.contains), s.ci_low, s.ci_high, f"the {t.parameter} MAPE")
+    return Evidence(1, (unit,), contains, "estimate"), fields
+
+
+def _mle_ratios(
+    frame: pd.DataFrame, test: LyapunovEquivalence | LyapunovCollapse
+) -> tuple[int, list[tuple[str, tuple[float, float, float]]]]:
+    """The conditions whose truth is chaotic (mean MLE of the truth above the threshold, over
+    every method's records) and, on those where the method has records, the paired ratio
+    of its reconstruction's MLE to the truth's."""
+    chaotic, found = 0, []
+    if "m.mle_truth" not in frame or "m.mle_reconstruction" not in frame:
+        return chaotic, found
+    for system, split in test.conditions():
+        condition = frame[(frame.system == system) & (frame.split == split)]
+        truth = condition["m.mle_truth"].to_numpy(dtype=float)
+        if not (len(truth) and np.isfinite(truth).any() and np.nanmean(truth) >= test.chaotic_mle):
+            continue
+        chaotic += 1
+        g = condition[condition.method == test.method]
+        if len(g) >= 2:
+            rec, own = g["m.mle_reconstruction"].to_numpy(dtype=float), g["m.mle_truth"].to_numpy(dtype=float)
+            found.append((f"{_short(system)} {split}", paired_ratio(rec, own)))
+    return chaotic, found
+
+
+def _mle_text(found: list[tuple[str, tuple[float, float, float]]]) -> str:
+    return _listed([f"{label} {r[0]:.2f} [{r[1]:.2f}, {r[2]:.2f}]" for label, r in found], 4, more=False)
+
+
+def evidence_lyapunov_equivalence(
+    t: LyapunovEquivalence, spec: ClaimSpec, data: Inputs
+) -> tuple[Evidence, Fields]:
+    """The MLE ratio on each chaotic condition, against the band 1 +- margin."""
+    chaotic, found = _mle_ratios(data.frame, t)
+    units = tuple(Band(label, *r, t.margin) for label, r in found)
+    above = sum(r[1] > 1 for _, r in found)
+    fields = {
+        "effects": _mle_text(found),
+        "below": str(sum(r[2] < 1 for _, r in found)),
+        "above": f", above it on {above}" if above else "",
+    }
+    return Evidence(chaotic, units, missing="no chaotic condition with records"), fields
+
+
+def evidence_lyapunov_collapse(t: LyapunovCollapse, spec: ClaimSpec, data: Inputs) -> tuple[Evidence, Fields]:
+    """The MLE ratio on each chaotic condition, against the collapse limit."""
+    chaotic, found = _mle_ratios(data.frame, t)
+    units = tuple(Bound(label, r[0], r[1], r[2], t.limit, "below") for label, r in found)
+    return Evidence(chaotic, units, missing="no chaotic condition with records"), {
+        "effects": _mle_text(found)
+    }
+
+
+def evidence_strongest_of(t: StrongestOf, spec: ClaimSpec, data: Inputs) -> tuple[Evidence, Fields]:
+    """The method against the best of a set on each condition, Holm over the conditions."""
+    frame, found = data.frame, []
+    for system, split in t.conditions():
         means = {
             m: float(_scores(frame, m, system, split).mean())
-            for m in LEARNED_BASELINES
+            for m in t.against
             if len(_scores(frame, m, system, split))
         }
-        if not means or not len(_scores(frame, "pidm-dp", system, split)):
+        if not means or not len(_scores(frame, t.method, system, split)):
             continue
         strongest = min(means, key=means.get)
-        p = paired(frame, "pidm-dp", strongest, system, split)
-        if p is None:
-            continue
-        tested += 1
-        wins += _better(p)
-        lines.append(f"{p.label} vs {strongest} {p.ratio:.2f} [{p.low:.2f}, {p.high:.2f}]")
-    verdict = UNKNOWN if tested < len(ALL_CONDITIONS) else HOLDS if wins == tested else FAILS
-    return Claim(
-        "PIDM-DP achieves the lowest mean RMSE against CSDI, GRU-ODE and ESN on all 10 benchmarks",
-        "abstract; contributions; Table SOA",
-        "RMSE ratio pidm-dp / the best of csdi, gru-ode, esn on each condition (all tuned with the same "
-        "procedure and budget, docs/tuning.md); holds if significantly lower on all 10",
-        f"significantly lower on {wins} of {tested}: "
-        + "; ".join(lines[:3])
-        + ("; ..." if len(lines) > 3 else ""),
-        verdict,
-        "tables/soa",
-    )
+        p = paired(frame, t.method, strongest, system, split)
+        if p is not None:
+            found.append((strongest, p))
+    results = _adjusted([p for _, p in found])
+    against = [m for m, _ in found]
+    lines = [
+        f"{p.label} vs {m} {p.ratio:.2f} [{p.low:.2f}, {p.high:.2f}]"
+        for m, p in zip(against, results, strict=True)
+    ]
+    return _conditions_evidence(results, "lower", len(t.conditions())), {"effects": _listed(lines, 3)}
 
 
-def claim_against_strongest_non_oracle(frame: pd.DataFrame) -> Claim:
-    candidates = [m for m in ("enks-aug", "enkf-aug") if (frame.method == m).any()]
+def evidence_strongest_non_oracle(
+    t: StrongestNonOracle, spec: ClaimSpec, data: Inputs
+) -> tuple[Evidence, Fields]:
+    """The method against the candidate with the lowest mean RMSE over all its records."""
+    frame = data.frame
+    candidates = [m for m in t.candidates if (frame.method == m).any()]
     if not candidates:
-        return Claim("against the strongest non-oracle baseline", "", "", "", UNKNOWN, "")
+        return Evidence(len(t.conditions()), missing="no records of " + ", ".join(t.candidates)), {}
     strongest = min(candidates, key=lambda m: float(frame[frame.method == m][SCORE].mean()))
-    results = _compare(frame, "pidm-dp", strongest, ALL_CONDITIONS)
-    verdict = HOLDS if results and all(_better(p) for p in results) else (UNKNOWN if not results else FAILS)
-    return Claim(
-        "Physics-informed generative sampling is a principled alternative to classical ensemble data "
-        "assimilation (which fails on stiff systems)",
-        "conclusion",
-        f"RMSE ratio pidm-dp / {strongest} (the strongest baseline that is not handed the parameters: "
-        "the augmented ensemble smoother) on all 10 conditions",
-        _effects(results, "pidm-dp "),
-        verdict,
-        "leaderboard",
+    results = _compare(frame, t.method, strongest, t.conditions())
+    fields = {
+        "against": strongest,
+        "effects": _listed([p.text() for p in results], 4),
+        "tally": _tally(results),
+    }
+    return _conditions_evidence(results, "lower", len(t.conditions())), fields
+
+
+@dataclass(frozen=True)
+class CardFacts:
+    """What the verdict reads from a dynamics card."""
+
+    n_positive: int | None
+    exponents: list[float | None]
+    label_counts: dict[str, dict[str, int]]
+    radii: list[float]
+    ratios: list[float]
+
+
+def card_facts(card: DynamicsCard) -> CardFacts:
+    """The only lines that know the layout of a dynamics card."""
+    canonical = card.canonical
+    trials = [t for split in TEST_SPLITS for t in card.splits[split].trials]
+    return CardFacts(
+        n_positive=canonical.n_positive,
+        exponents=list(canonical.exponents),
+        label_counts={split: card.splits[split].label_counts for split in TEST_SPLITS},
+        radii=[t.stiffness.radius_max for t in trials],
+        ratios=[t.stiffness.ratio_median for t in trials],
     )
 
 
-def claim_smooth_systems_favour_enkf(frame: pd.DataFrame) -> Claim:
-    smooth = [(s, split) for s in ("lorenz63", "rossler", "lorenz96") for split in ("id", "ood")]
-    results = _compare(frame, "enkf", "pidm-dp", smooth)
-    verdict = (
-        UNKNOWN if len(results) < len(smooth) else (HOLDS if all(_better(p) for p in results) else FAILS)
-    )
-    return Claim(
-        "On the smooth, well-conditioned systems (Lorenz, Rossler) and on Lorenz-96 the EnKF oracle holds an "
-        "advantage over PIDM-DP",
-        "Table grand summary caption; results, smooth and high-dimensional systems",
-        "RMSE ratio enkf / pidm-dp on Lorenz-63, Rossler and Lorenz-96",
-        _effects(results, "enkf "),
-        verdict,
-        "tables/grand_summary",
-    )
+NO_CARD = "the dynamics card (pidm-bench dynamics) has not been rendered"
 
 
-def _no_card(claim: str, source: str, system: str) -> Claim:
-    """The line of a claim about a system's dynamics when its card has not been rendered."""
-    return Claim(
-        claim,
-        source,
-        "the dynamics card (pidm-bench dynamics) has not been rendered",
-        MISSING_EFFECT,
-        UNKNOWN,
-        f"dynamics/{system}",
-    )
-
-
-def claim_hyperchaotic(cards: dict[str, dict]) -> Claim:
-    card = cards.get("hyper5d")
-    if not card:
-        return _no_card(
-            "Hyper5D is hyperchaotic (two positive Lyapunov exponents)", "section systems", "hyper5d"
+def evidence_spectrum(t: Spectrum, spec: ClaimSpec, data: Inputs) -> tuple[Evidence, Fields]:
+    """The positive exponents at the canonical parameters and the trajectories so labelled."""
+    card = data.cards.get(t.system)
+    if card is None:
+        return Evidence(2, of="criteria", missing=NO_CARD), {}
+    facts = card_facts(card)
+    labelled = sum(c.get(t.label, 0) for c in facts.label_counts.values())
+    fields = {
+        "positive_found": f"{facts.n_positive}",
+        "spectrum": ", ".join(f"{v:.3f}" for v in facts.exponents[:3] if v is not None),
+        "labels": "; ".join(
+            f"{split}: " + ", ".join(f"{k} {v}" for k, v in c.items() if v)
+            for split, c in facts.label_counts.items()
+        ),
+    }
+    units = [Bound.point(f"test trajectories labelled {t.label}", labelled, 1, "at_least")]
+    if facts.n_positive is not None:
+        units.insert(
+            0,
+            Bound.point(
+                "canonical positive exponents", facts.n_positive, spec.number(t.positive), "at_least"
+            ),
         )
-    canonical = card.get("canonical", {})
-    positive = canonical.get("n_positive")
-    counts = {split: card.get("splits", {}).get(split, {}).get("label_counts", {}) for split in ("id", "ood")}
-    hyper_trials = sum(c.get("hyperchaotic", 0) for c in counts.values())
-    spectrum = ", ".join(f"{v:.3f}" for v in (canonical.get("exponents") or [])[:3] if v is not None)
-    labels = "; ".join(
-        f"{split}: " + ", ".join(f"{k} {v}" for k, v in c.items() if v) for split, c in counts.items()
+    return Evidence(2, tuple(units), of="criteria", missing="no positive count in the card"), fields
+
+
+def evidence_stiffness(t: Stiffness, spec: ClaimSpec, data: Inputs) -> tuple[Evidence, Fields]:
+    """The largest Jacobian eigenvalue modulus over the test windows."""
+    card = data.cards.get(t.system)
+    if card is None:
+        return Evidence(1, of="criterion", missing=NO_CARD), {}
+    facts = card_facts(card)
+    if not facts.radii:
+        return Evidence(1, of="criterion", missing="no stiffness in the card"), {}
+    largest = max(facts.radii)
+    fields = {"largest": f"{largest:.1f}", "ratio": f"{np.median(facts.ratios):.1f}"}
+    unit = Bound.point("largest eigenvalue modulus", largest, spec.number(t.at_least), "at_least")
+    return Evidence(1, (unit,), of="criterion"), fields
+
+
+def evidence_speed(t: Speed, spec: ClaimSpec, data: Inputs) -> tuple[Evidence, Fields]:
+    """Seconds per trajectory of the method, and as a multiple of the other's."""
+    column, frame = "t.reconstruct_seconds", data.frame
+    if column not in frame:
+        return Evidence(2, of="criteria", missing="no timings in the records"), {}
+    ours = frame[frame.method == t.method][column].astype(float)
+    other = frame[frame.method == t.against][column].astype(float)
+    if ours.empty or other.empty:
+        return Evidence(2, of="criteria", missing="no timings in the records"), {}
+    ratio = float(ours.mean() / other.mean())
+    fields = {"seconds": f"{ours.mean():.2f}", "other": f"{other.mean():.3f}", "ratio": f"{ratio:.0f}"}
+    units = (
+        Bound.point(
+            "seconds per trajectory", float(ours.mean()), spec.number(t.at_most_seconds), "at_most", False
+        ),
+        Bound.point(f"multiple of {t.against}'s time", ratio, t.at_most_ratio, "at_most"),
     )
-    verdict = HOLDS if positive is not None and positive >= 2 and hyper_trials > 0 else FAILS
+    return Evidence(2, units, of="criteria"), fields
+
+
+KINDS: dict[str, Gather] = {
+    "paired_superiority": evidence_paired_superiority,
+    "published_factor": evidence_published_factor,
+    "up_to_factor": evidence_up_to_factor,
+    "ablation_superiority": evidence_ablation_superiority,
+    "parameter_mape": evidence_parameter_mape,
+    "lyapunov_equivalence": evidence_lyapunov_equivalence,
+    "lyapunov_collapse": evidence_lyapunov_collapse,
+    "strongest_of": evidence_strongest_of,
+    "strongest_non_oracle": evidence_strongest_non_oracle,
+    "spectrum": evidence_spectrum,
+    "stiffness": evidence_stiffness,
+    "speed": evidence_speed,
+}
+
+
+# --- the verdict ---------------------------------------------------------------------------
+
+
+class _Filled(dict):
+    """Template fields; one the evidence could not fill shows as a dash."""
+
+    def __missing__(self, key: str) -> str:
+        return MISSING_EFFECT
+
+
+def judge(spec: ClaimSpec, data: Inputs) -> Claim:
+    """One claim: its kind's evidence, the ladder's decision, and the verdict's line."""
+    evidence, found = KINDS[spec.test.kind](spec.test, spec, data)
+    decision = decide(evidence)
+    params = {
+        k: f"{v:g}" if isinstance(v, float) else str(v)
+        for k, v in spec.test.model_dump().items()
+        if isinstance(v, str | int | float) and not isinstance(v, bool)
+    }
+    fields = _Filled(params)
+    fields.update({k: f"{p.value:g}" for k, p in spec.published.items()})
+    fields.update(
+        n=str(evidence.needed),
+        found=str(len(evidence.units)),
+        supported=str(sum(outcome(u) == SUPPORTS for u in evidence.units)),
+    )
+    fields.update(found)
+    effect = (
+        spec.test.effect.format_map(fields) if evidence.units else f"{MISSING_EFFECT} ({decision.reason})"
+    )
     return Claim(
-        "The 5-D system is hyperchaotic: two positive Lyapunov exponents (the premise of the claims about "
-        "hyperchaotic systems)",
-        "sections systems, results, conclusion",
-        "the full Lyapunov spectrum by the QR (Benettin) method at the canonical parameters and on each "
-        "of the 60 test trajectories (dynamics card)",
-        f"canonical: {positive} positive exponents (largest {spectrum}); test trajectories {labels}",
-        verdict,
-        "dynamics/hyper5d",
+        spec.text,
+        spec.where,
+        spec.test.describe.format_map(fields),
+        effect,
+        decision.label,
+        spec.shown_in,
+        decision.reason,
+        spec.id,
     )
 
 
-def claim_stiff(cards: dict[str, dict]) -> Claim:
-    card = cards.get("rabinovich_fabrikant")
-    if not card:
-        return _no_card(
-            "Rabinovich-Fabrikant is stiff, with Jacobian eigenvalues of order 10^3",
-            "abstract; section systems",
-            "rabinovich_fabrikant",
-        )
-    radii = [
-        t["stiffness"]["radius_max"]
-        for split in ("id", "ood")
-        for t in card.get("splits", {}).get(split, {}).get("trials", [])
-        if t.get("stiffness")
-    ]
-    ratios = [
-        t["stiffness"]["ratio_median"]
-        for split in ("id", "ood")
-        for t in card.get("splits", {}).get(split, {}).get("trials", [])
-        if t.get("stiffness")
-    ]
-    if not radii:
-        return Claim(
-            "Rabinovich-Fabrikant is stiff",
-            "abstract",
-            "no stiffness in the card",
-            MISSING_EFFECT,
-            UNKNOWN,
-            "",
-        )
-    largest = max(radii)
-    return Claim(
-        "Rabinovich-Fabrikant is a stiff system with Jacobian eigenvalues of order 10^3 (the premise of the "
-        "linear guidance schedule and of the claims about stiff systems)",
-        "abstract; sections systems and guidance",
-        "the Jacobian's eigenvalues along the 60 test trajectories (dynamics card): the largest modulus, "
-        "and the median stiffness ratio max|Re mu| / min|Re mu|",
-        f"largest eigenvalue modulus {largest:.1f} over all test windows; median stiffness ratio "
-        f"{np.median(ratios):.1f} (median over trials)",
-        HOLDS if largest >= 100 else FAILS,
-        "dynamics/rabinovich_fabrikant",
-    )
+def evaluate(frame: pd.DataFrame, ablation: pd.DataFrame, cards: dict[str, DynamicsCard]) -> list[Claim]:
+    """Every claim of the claims file, in its order, judged on the records."""
+    data = Inputs(frame, ablation, cards)
+    return [judge(spec, data) for spec in load_claims().claims]
 
 
-def claim_speed(frame: pd.DataFrame) -> Claim:
-    t = "t.reconstruct_seconds"
-    if t not in frame:
-        return Claim("speed", "", "", "", UNKNOWN, "tables/timing")
-    pidm = frame[frame.method == "pidm-dp"][t].astype(float)
-    enkf = frame[frame.method == "enkf"][t].astype(float)
-    if pidm.empty or enkf.empty:
-        return Claim("speed", "", "", "", UNKNOWN, "tables/timing")
-    ratio = float(pidm.mean() / enkf.mean())
-    return Claim(
-        "A strided (DDIM-type) sampler of about 50 steps would bring PIDM-DP to about 2-3 s per trajectory, "
-        "approaching EnKF speeds",
-        "section computational cost",
-        "seconds per trajectory of our strided pidm-dp (the cpu profile's steps) and of the EnKF on the same "
-        "CPU; the paper's own timings are GPU (P100) figures we cannot rerun",
-        f"pidm-dp {pidm.mean():.2f} s, enkf {enkf.mean():.3f} s per trajectory: {ratio:.0f}x the EnKF's time",
-        HOLDS if pidm.mean() <= 3 and ratio <= 10 else (FAILS if ratio > 10 else UNKNOWN),
-        "tables/timing",
-    )
-
-
-def verdict_rows(frame: pd.DataFrame, ablation: pd.DataFrame, cards: dict[str, dict]) -> list[list[str]]:
+def verdict_rows(
+    frame: pd.DataFrame, ablation: pd.DataFrame, cards: dict[str, DynamicsCard]
+) -> list[list[str]]:
     """The verdict table's rows, from the latest per-trial records (``frame``), the ablation's
     and the dynamics cards."""
-    claims = [
-        claim_beats_enkf_on_stiff_and_hyperchaotic(frame),
-        claim_rf_ood_factor(frame),
-        claim_smooth_systems_favour_enkf(frame),
-        claim_over_unconstrained(frame, "ddpm-prior", 15.4),
-        claim_physics_necessary(frame),
-        claim_any_positive_weight(ablation),
-        claim_system_identification(frame),
-        claim_lyapunov(frame, "pidm-dp", preserved=True),
-        claim_lyapunov(frame, "ddpm-prior", preserved=False),
-        claim_beats_learned_baselines(frame),
-        claim_against_strongest_non_oracle(frame),
-        claim_hyperchaotic(cards),
-        claim_stiff(cards),
-        claim_speed(frame),
-    ]
-    return [c.row() for c in claims]
+    return [claim.row() for claim in evaluate(frame, ablation, cards)]

@@ -1,5 +1,6 @@
-"""The dynamics card of a system: its Lyapunov spectrum, Kaplan-Yorke dimension, stiffness
-and regime, at the canonical parameters and on every test trajectory.
+"""The science of a system's dynamics card: its Lyapunov spectrum, Kaplan-Yorke dimension,
+stiffness and regime, for any batch of orbits (the card takes the canonical parameters and
+every test trajectory).
 
 One implementation serves every system. The Jacobian ``J = df/dx`` comes from the torch
 vector field by reverse-mode autograd. The Lyapunov spectrum is computed by the QR method
@@ -13,29 +14,21 @@ Runge-Kutta step gives exactly the same Runge-Kutta step applied to the tangent 
 DP5 integration of the state and its tangent vectors together.
 
 Settings per system (:data:`SETTINGS`) are justified where they are defined; the tolerance
-that decides which exponents count as zero is :func:`zero_tolerance`. Cards are written
-by :func:`write_dynamics_cards`.
+that decides which exponents count as zero is :func:`zero_tolerance`. The card these make
+of a system is :mod:`pidm_bench.store.dynamics_card` (its model and its assembly from the
+test sets), rendered as Markdown by :mod:`pidm_bench.render.dynamics` and written for every
+system by :mod:`pidm_bench.execution.dynamics`.
 """
 
 from __future__ import annotations
 
-import json
-import time
-from collections import Counter
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
-from pidm_bench.data.api import load_test_set
-from pidm_bench.data.generate import DT, KEPT_STEPS, TRANSIENT_STEPS
-from pidm_bench.data.splits import TEST_SPLITS
-from pidm_bench.data.store import TestSet
 from pidm_bench.science.integrators import dp5_step
-from pidm_bench.systems import System, get_system
 from pidm_bench.systems.base import VectorField
 
 REGIMES = ("hyperchaotic", "chaotic", "periodic", "fixed_point", "unbounded")
@@ -49,10 +42,6 @@ ZERO_EXPONENT_SCALE = 5.0
 # Jacobian eigenvalues with |Re mu| below this fraction of the spectral radius count as zero
 # in the stiffness ratio (a purely oscillatory mode has no decay rate to compare).
 ZERO_EIGENVALUE_FRACTION = 1e-9
-# The time span of a test window (L = 1000 samples of dt = 0.05).
-WINDOW = KEPT_STEPS * DT
-CANONICAL_STARTS = 16
-CANONICAL_SEED = 0
 
 
 @dataclass(frozen=True)
@@ -165,8 +154,9 @@ class Spectrum:
 
     ``exponents`` (N, D) in descending order and their block standard errors ``stderr``
     (NaN for an orbit that left the bound); ``window_mle`` (N,): the finite-time growth
-    rate of the first frame vector over the first :data:`WINDOW` time units (the span of a
-    test window, with the frame started at the identity, so it includes the alignment);
+    rate of the first frame vector over the first ``window`` time units given to
+    :func:`lyapunov_spectrum` (the card gives the span of a test window; the frame starts at
+    the identity, so it includes the alignment; NaN without a window);
     ``escape_time`` (N,): when the orbit left the bound (NaN if it never did); ``orbit``
     (N, n, D): the state at every re-orthonormalisation of the averaging period;
     ``tolerance``: the zero tolerance that applies to these exponents.
@@ -201,13 +191,15 @@ def lyapunov_spectrum(
     p: np.ndarray,
     settings: SpectrumSettings,
     bound: float = np.inf,
+    window: float | None = None,
 ) -> Spectrum:
     """The full Lyapunov spectrum of the orbits from ``x0`` (N, D) with parameters ``p``
     (N, P), by the QR method, all N orbits advanced together in float64.
 
     An orbit that becomes non-finite or reaches ``|x_i| >= bound`` (the system's amplitude
     bound, beyond which data generation rejects a trajectory) gets NaN exponents and its
-    escape time; the other orbits of the batch are unaffected.
+    escape time; the other orbits of the batch are unaffected. ``window``: the span of the
+    finite-time ``window_mle`` from the start (none: NaN).
     """
     x = torch.as_tensor(np.asarray(x0, dtype=float))
     params = torch.as_tensor(np.asarray(p, dtype=float))
@@ -242,7 +234,7 @@ def lyapunov_spectrum(
     return Spectrum(
         exponents=np.take_along_axis(exponents, order, axis=1),
         stderr=np.take_along_axis(stderr, order, axis=1),
-        window_mle=rates[:, : round(WINDOW / tau), 0].mean(axis=1),
+        window_mle=np.full(n, np.nan) if window is None else rates[:, : round(window / tau), 0].mean(axis=1),
         escape_time=escape.numpy(),
         orbit=torch.stack(orbit, dim=1).numpy(),
         tolerance=zero_tolerance(settings),
@@ -293,6 +285,12 @@ def regime(exponents: np.ndarray, stderr: np.ndarray, tolerance: float) -> str:
     return "periodic" if lam.max() >= -tolerance else "fixed_point"
 
 
+def heuristic_class(label: str) -> str:
+    """The data's heuristic class a spectrum label corresponds to: it has no hyperchaotic
+    class, so a hyperchaotic orbit agrees with "chaotic"."""
+    return "chaotic" if label == "hyperchaotic" else label
+
+
 @dataclass
 class Stiffness:
     """Stiffness along one trajectory from the eigenvalues ``mu`` of ``J(x(t))``.
@@ -327,249 +325,3 @@ def stiffness(f: VectorField, states: np.ndarray, p: np.ndarray) -> Stiffness:
         radius_median=float(radius.median()),
         radius_max=float(radius.max()),
     )
-
-
-def _number(value: float) -> float | None:
-    """A float for JSON: NaN becomes null."""
-    return None if not np.isfinite(value) else float(value)
-
-
-def _numbers(values: np.ndarray) -> list[float | None]:
-    return [_number(v) for v in values]
-
-
-def describe(exponents: np.ndarray, stderr: np.ndarray, tolerance: float) -> dict:
-    """The card entry of one spectrum: exponents, standard errors, positive count,
-    Kaplan-Yorke dimension and regime label."""
-    label = regime(exponents, stderr, tolerance)
-    return {
-        "exponents": _numbers(exponents),
-        "stderr": _numbers(stderr),
-        "n_positive": None if label == "unbounded" else positive_count(exponents, stderr, tolerance),
-        "kaplan_yorke": _number(kaplan_yorke_dimension(exponents, tolerance)),
-        "label": label,
-    }
-
-
-def canonical_starts(system: System, settings: SpectrumSettings) -> np.ndarray:
-    """:data:`CANONICAL_STARTS` initial states drawn uniformly from the system's initial box
-    (seed :data:`CANONICAL_SEED`), each advanced at the canonical parameters for the data's
-    own transient (700 steps of 0.05) so that they start on the attractor as a test window
-    does. Random rather than the box's centre: that can be an invariant set (the z-axis of
-    Lorenz-63, the origin of Hyper5D)."""
-    box = np.asarray(system.initial_box, dtype=float)
-    x = np.random.default_rng(CANONICAL_SEED).uniform(box[:, 0], box[:, 1], size=(CANONICAL_STARTS, len(box)))
-    p = np.asarray(system.canonical_params, dtype=float)
-    for _ in range(round(TRANSIENT_STEPS * DT / settings.h)):
-        x = dp5_step(system.vector_field, x, p, settings.h)
-    return x
-
-
-def _canonical_entry(system: System, spectrum: Spectrum) -> dict:
-    """The canonical-parameter section: the mean spectrum over the bounded starts (standard
-    error across starts), each start's own label, and the stiffness along all their orbits."""
-    bounded = ~np.isnan(spectrum.exponents).any(axis=1)
-    lam = spectrum.exponents[bounded]
-    mean = lam.mean(axis=0) if len(lam) else np.full(system.state_dim, np.nan)
-    spread = lam.std(axis=0, ddof=1) / np.sqrt(len(lam)) if len(lam) > 1 else np.full_like(mean, np.nan)
-    pooled = spectrum.orbit[bounded].reshape(-1, system.state_dim)
-    entry = {
-        "params": dict(zip(system.param_names, system.canonical_params, strict=True)),
-        **describe(mean, spread, spectrum.tolerance),
-        "starts": int(bounded.sum()),
-        "start_labels": spectrum.regimes(),
-        "start_exponents": [_numbers(e) for e in spectrum.exponents],
-    }
-    if len(pooled):
-        entry["stiffness"] = asdict(stiffness(system.vector_field, pooled, system.canonical_params))
-    return entry
-
-
-def _heuristic_class(label: str) -> str:
-    """The data's heuristic class a spectrum label corresponds to: it has no hyperchaotic
-    class, so a hyperchaotic orbit agrees with "chaotic"."""
-    return "chaotic" if label == "hyperchaotic" else label
-
-
-def _split_entry(system: System, test_set: TestSet, spectrum: Spectrum) -> dict:
-    """One test split: per-trial results (the stiffness along the stored window), label
-    counts beside the data's heuristic labels, their cross-tabulation and agreement."""
-    trials = []
-    for i, (params, old) in enumerate(zip(test_set.params, test_set.regimes, strict=True)):
-        entry = {
-            "trial": i,
-            "params": dict(zip(system.param_names, _numbers(params), strict=True)),
-            **describe(spectrum.exponents[i], spectrum.stderr[i], spectrum.tolerance),
-            "heuristic_label": str(old),
-            "window_mle": _number(spectrum.window_mle[i]),
-            "escape_time": _number(spectrum.escape_time[i]),
-            "stiffness": asdict(stiffness(system.vector_field, test_set.states[i], params)),
-        }
-        trials.append(entry)
-    labels = [t["label"] for t in trials]
-    heuristic = [t["heuristic_label"] for t in trials]
-    confusion: dict[str, Counter] = {}
-    for old, new in zip(heuristic, labels, strict=True):
-        confusion.setdefault(old, Counter())[new] += 1
-    agree = [old == _heuristic_class(new) for old, new in zip(heuristic, labels, strict=True)]
-    return {
-        "sha256": test_set.sha256,
-        "protocol": test_set.protocol,
-        "label_counts": {r: labels.count(r) for r in REGIMES},
-        "heuristic_counts": dict(Counter(heuristic)),
-        "confusion": {old: dict(c) for old, c in confusion.items()},
-        "agreement": float(np.mean(agree)),
-        "trials": trials,
-    }
-
-
-def system_card(name: str, settings: SpectrumSettings | None = None) -> dict:
-    """The dynamics card of system ``name``: the spectrum at the canonical parameters (from
-    :func:`canonical_starts`) and on every test trajectory of both splits (from its first
-    kept state with its own parameters), integrated as one batch."""
-    system = get_system(name)
-    settings = settings or SETTINGS[name]
-    started = time.perf_counter()
-    test_sets = {split: load_test_set(name, split) for split in TEST_SPLITS}
-    starts = canonical_starts(system, settings)
-    x0 = np.concatenate([starts] + [ts.states[:, 0] for ts in test_sets.values()])
-    params = np.concatenate(
-        [np.tile(system.canonical_params, (len(starts), 1))] + [ts.params for ts in test_sets.values()]
-    )
-    spectrum = lyapunov_spectrum(system.vector_field, x0, params, settings, bound=system.amplitude_bound)
-    bounds = np.cumsum([0, len(starts)] + [len(ts) for ts in test_sets.values()])
-    parts = [spectrum.subset(slice(lo, hi)) for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
-    splits = {
-        split: _split_entry(system, ts, part)
-        for (split, ts), part in zip(test_sets.items(), parts[1:], strict=True)
-    }
-    reference = LITERATURE.get(name)
-    return {
-        "system": name,
-        "title": system.title,
-        "state_dim": system.state_dim,
-        "method": "QR (Benettin) on DP5 tangent dynamics, Jacobian by torch autograd",
-        "settings": {**asdict(settings), "zero_tolerance": spectrum.tolerance},
-        "canonical": _canonical_entry(system, parts[0]),
-        "literature": asdict(reference) if reference else None,
-        "splits": splits,
-        "labels": {split: {str(t["trial"]): t["label"] for t in s["trials"]} for split, s in splits.items()},
-        "elapsed_s": time.perf_counter() - started,
-    }
-
-
-def _fmt(value: float | None, digits: int = 4) -> str:
-    return "n/a" if value is None else f"{value:.{digits}f}"
-
-
-def _disagreements(split: str, entry: dict) -> list[str]:
-    """One Markdown line per (heuristic label, spectrum label) pair that differ in a split:
-    the trials, the range of their lambda_1 and of their window MLE (a positive window MLE
-    with a settling spectrum is a chaotic transient in the test window)."""
-    groups: dict[tuple[str, str], list[dict]] = {}
-    for t in entry["trials"]:
-        if t["heuristic_label"] != _heuristic_class(t["label"]):
-            groups.setdefault((t["heuristic_label"], t["label"]), []).append(t)
-    lines = []
-    for (old, new), trials in groups.items():
-        ids = ", ".join(str(t["trial"]) for t in trials)
-        window = [t["window_mle"] for t in trials if t["window_mle"] is not None]
-        lam = [t["exponents"][0] for t in trials if t["exponents"][0] is not None]
-        escapes = [t["escape_time"] for t in trials if t["escape_time"] is not None]
-        detail = [f"lambda_1 {min(lam):.4f} to {max(lam):.4f}"] if lam else []
-        detail += [f"window MLE {min(window):.3f} to {max(window):.3f}"] if window else []
-        detail += [f"left the bound at t = {min(escapes):.0f} to {max(escapes):.0f}"] if escapes else []
-        lines.append(f"- {split}, heuristic {old}, spectrum {new}: trials {ids} ({'; '.join(detail)})")
-    return lines
-
-
-def render_card(card: dict) -> str:
-    """A short Markdown card: the canonical spectrum beside the literature, the label
-    counts per split beside the data's heuristic labels, and the trials where they differ."""
-    s, c, ref = card["settings"], card["canonical"], card["literature"]
-    published = list(ref["exponents"]) if ref else []
-    lines = [
-        f"# Dynamics card: {card['title']}",
-        "",
-        f"{card['method']}; DP5 step {s['h']}, QR every {s['qr_every']} steps, {s['transient']:g} "
-        f"time units of transient, then {s['duration']:g} averaged (standard errors from "
-        f"{s['blocks']} blocks); exponents with |lambda| <= {s['zero_tolerance']:.3g} count as zero.",
-        "",
-        "## Canonical parameters",
-        "",
-        ", ".join(f"{k} = {v:.4g}" for k, v in c["params"].items())
-        + f": mean over {c['starts']} starts (standard error across starts); start labels: "
-        + ", ".join(f"{k} {v}" for k, v in sorted(Counter(c["start_labels"]).items()))
-        + ".",
-        "",
-        "| i | ours | s.e. | literature |",
-        "|---|---|---|---|",
-    ]
-    for i, (lam, se) in enumerate(zip(c["exponents"], c["stderr"], strict=True)):
-        lit = published[i] if i < len(published) and published[i] is not None else None
-        lines.append(f"| {i + 1} | {_fmt(lam)} | {_fmt(se)} | {_fmt(lit, 3) if lit is not None else ''} |")
-    stiff = c.get("stiffness")
-    lines += [
-        "",
-        f"Label **{c['label']}** ({c['n_positive']} positive); Kaplan-Yorke dimension "
-        f"{_fmt(c['kaplan_yorke'], 3)}"
-        + (f" (literature {ref['kaplan_yorke']})" if ref and ref["kaplan_yorke"] else "")
-        + ".",
-        f"Literature: {ref['source']}." if ref else "Literature: no published value.",
-    ]
-    if stiff:
-        lines.append(
-            f"Stiffness ratio median {stiff['ratio_median']:.3g} (max {stiff['ratio_max']:.3g}); "
-            f"Jacobian spectral radius median {stiff['radius_median']:.3g}, max {stiff['radius_max']:.3g}."
-        )
-    lines += [
-        "",
-        "## Test trajectories",
-        "",
-        "| split | " + " | ".join(REGIMES) + " | heuristic labels | agreement |",
-        "|---|" + "---|" * (len(REGIMES) + 2),
-    ]
-    for split, entry in card["splits"].items():
-        counts = " | ".join(str(entry["label_counts"][r]) for r in REGIMES)
-        old = ", ".join(f"{k} {v}" for k, v in sorted(entry["heuristic_counts"].items()))
-        lines.append(f"| {split} | {counts} | {old} | {entry['agreement']:.0%} |")
-    lines += ["", "Where the spectrum and the heuristic label differ:", ""]
-    differ = [line for split, entry in card["splits"].items() for line in _disagreements(split, entry)]
-    lines += differ or ["- nowhere"]
-    stiff_ratio = [t["stiffness"]["ratio_median"] for e in card["splits"].values() for t in e["trials"]]
-    radius = [t["stiffness"]["radius_max"] for e in card["splits"].values() for t in e["trials"]]
-    lines += [
-        "",
-        f"Along the test windows: median stiffness ratio {np.median(stiff_ratio):.3g} (median over "
-        f"trials), largest Jacobian spectral radius {max(radius):.3g}.",
-        "",
-        f"Computed in {card['elapsed_s']:.0f} s from the test files "
-        + ", ".join(f"{k} sha256 {v['sha256'][:12]}" for k, v in card["splits"].items())
-        + ".",
-        "",
-    ]
-    return "\n".join(lines)
-
-
-def write_dynamics_cards(out_dir: Path, systems: list[str], workers: int = 1) -> list[Path]:
-    """Write ``out_dir/dynamics/<system>.json`` (the full card) and ``<system>.md`` (the
-    short one) for each system, ``workers`` systems at a time in their own processes (one
-    thread each); returns the paths written."""
-    folder = Path(out_dir) / "dynamics"
-    folder.mkdir(parents=True, exist_ok=True)
-    if workers <= 1:
-        cards = [system_card(name) for name in systems]
-    else:
-        with ProcessPoolExecutor(workers, initializer=_one_thread) as pool:
-            cards = list(pool.map(system_card, systems))
-    written = []
-    for name, card in zip(systems, cards, strict=True):
-        json_path, md_path = folder / f"{name}.json", folder / f"{name}.md"
-        json_path.write_text(json.dumps(card, indent=1, allow_nan=False) + "\n")
-        md_path.write_text(render_card(card))
-        written += [json_path, md_path]
-    return written
-
-
-def _one_thread() -> None:
-    torch.set_num_threads(1)  # the systems share the cores: one thread each

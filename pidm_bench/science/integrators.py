@@ -100,6 +100,3 @@ def rk4_integrate(f: VectorField, x: Any, p: Any, h: float, substeps: int = 1) -
     for _ in range(substeps):
         x = rk4_step(f, x, p, dt)
     return x
-
-
-STEPPERS = {"dp5": dp5_step, "rk4": rk4_step}

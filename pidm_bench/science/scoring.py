@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from pidm_bench.core.kinds import DIVERGED, OK, Status
 from pidm_bench.science import metrics
 from pidm_bench.science.lyapunov import max_lyapunov
 from pidm_bench.systems import System
@@ -49,6 +50,7 @@ def check_output(
 
 
 def score_trial(
+    *,
     system: System,
     x_hat: np.ndarray,
     x: np.ndarray,
@@ -59,10 +61,14 @@ def score_trial(
     scale: np.ndarray,
     mle_truth: float,
     channels: np.ndarray | None = None,
-) -> tuple[str, dict[str, Any]]:
-    """Status ('ok' or 'diverged') and every metric of one trial; with ``channels`` (a
-    partial-observation protocol) also the RMSE of the observed and the unobserved channels
-    apart."""
+) -> tuple[Status, dict[str, Any]]:
+    """Status (OK or DIVERGED) and every metric of one trial: the reconstruction ``x_hat``
+    against the true states ``x`` (observed where ``mask``), sampled ``dt`` apart, the
+    estimated parameters ``p_hat`` (None: the method estimates none) against the true ``p``,
+    ``scale`` the normalisation's state scale and ``mle_truth`` the truth's MLE
+    (``pidm_bench.science.truth``); with ``channels`` (a partial-observation protocol) also
+    the RMSE of the observed and the unobserved channels apart. Keyword-only: a swapped
+    pair of arrays would score silently."""
     x_hat = np.asarray(x_hat, dtype=float)
     diverged = metrics.is_diverged(x_hat, system.amplitude_bound)
     with np.errstate(all="ignore"):
@@ -85,4 +91,4 @@ def score_trial(
         p_hat = np.asarray(p_hat, dtype=float)
         out["mape"] = dict(zip(system.param_names, metrics.mape(p_hat, p).tolist(), strict=True))
         out["param_estimates"] = dict(zip(system.param_names, p_hat.tolist(), strict=True))
-    return ("diverged" if diverged else "ok"), out
+    return (DIVERGED if diverged else OK), out

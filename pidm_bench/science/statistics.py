@@ -8,6 +8,10 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy import stats
 
+# The significance level of every test in the package: a difference is significant, an
+# equivalence (TOST) shown, a p-value printed as significant when p < ALPHA.
+ALPHA = 0.05
+
 
 @dataclass(frozen=True)
 class Summary:
@@ -94,7 +98,7 @@ def significance_label(p: float) -> str:
         return "n/a"
     if p < 0.001:
         return "p<0.001"
-    if p < 0.05:
+    if p < ALPHA:
         return f"p={p:.3f}"
     return "n.s."
 
@@ -109,7 +113,7 @@ def ddof1_std(std_ddof0: float, n: int) -> float:
 class Equivalence:
     """Two one-sided Welch tests (TOST) of |ours - published| < ``margin`` x published, and
     the 95% CI of the ratio ours / published (log scale, delta method). ``equivalent`` is
-    the claim "agrees within the margin" at level 0.05; a non-significant difference is
+    the claim "agrees within the margin" at level ALPHA; a non-significant difference is
     not equivalence."""
 
     ratio: float
@@ -120,7 +124,7 @@ class Equivalence:
 
     @property
     def equivalent(self) -> bool:
-        return bool(np.isfinite(self.p_tost) and self.p_tost < 0.05)
+        return bool(np.isfinite(self.p_tost) and self.p_tost < ALPHA)
 
 
 def equivalence_from_summary(

@@ -24,9 +24,9 @@ from typing import Any
 from filelock import FileLock
 
 from pidm_bench.core.interface import Method
+from pidm_bench.data.batching import make_training_data
 from pidm_bench.data.manifest import load_manifest, system_entry
 from pidm_bench.data.paths import cache_dir
-from pidm_bench.execution.batching import make_training_data
 from pidm_bench.store import shipped
 from pidm_bench.store.provenance import config_hash
 

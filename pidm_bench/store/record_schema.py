@@ -1,4 +1,5 @@
-"""The schema of a trial record (one JSON line of the results store), versioned.
+"""The schema of a trial record (one JSON line of the results store), versioned, and the one
+constructor of a record (``trial_record``).
 
 Version 2 adds ``schema_version``, ``attempt`` (the n-th try of a trial) and ``isolation``
 (how the method ran: ``process``, ``sandbox`` or ``in-process``). Records written before
@@ -10,13 +11,13 @@ every field; ``TrialRecord.model_json_schema()`` is the machine-readable form.
 from __future__ import annotations
 
 import math
-from typing import Any, Literal
+from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from pidm_bench.core.kinds import FAILED, IN_PROCESS, OK, Isolation, Status
+
 SCHEMA_VERSION = 2
-STATUSES = ("ok", "diverged", "failed")
-ISOLATIONS = ("process", "sandbox", "in-process")
 # what every scored trial carries; a record of an ok or diverged trial without them
 # cannot enter a mean
 SCORED_METRICS = ("rmse", "rmse_paper")
@@ -50,9 +51,9 @@ class TrialRecord(BaseModel):
     protocol: str
     trial: int = Field(ge=0)
     attempt: int = Field(1, ge=1)
-    isolation: Literal["process", "sandbox", "in-process"] = "in-process"
+    isolation: Isolation = IN_PROCESS
     regime: str | None = None
-    status: Literal["ok", "diverged", "failed"]
+    status: Status
     error: str | None = None
     metrics: dict[str, Any]
     diagnostics: dict[str, Any] = Field(default_factory=dict)
@@ -62,29 +63,89 @@ class TrialRecord(BaseModel):
 
     @model_validator(mode="after")
     def _scored_trials_have_scores(self) -> TrialRecord:
-        if self.status != "failed":
+        if self.status != FAILED:
             for key in SCORED_METRICS:
                 value = self.metrics.get(key)
                 if isinstance(value, bool) or not isinstance(value, (int, float)):
                     raise ValueError(f"a {self.status} trial needs a number for metrics.{key}, got {value!r}")
-            if self.status == "ok" and not math.isfinite(float(self.metrics["rmse_paper"])):
+            if self.status == OK and not math.isfinite(float(self.metrics["rmse_paper"])):
                 raise ValueError("an ok trial has a non-finite metrics.rmse_paper")
         return self
 
 
-def validate_record(data: Any) -> tuple[dict[str, Any] | None, str | None]:
-    """``(record, None)`` for a valid record (defaults of version 1 filled in), or
-    ``(None, reason)``: the first problem, on one line."""
+def record_problem(data: Any) -> str | None:
+    """The first problem of ``data`` as a record, on one line and naming the field
+    (``metrics.rmse: ...``); None for a valid record."""
     if not isinstance(data, dict):
-        return None, f"not a JSON object ({type(data).__name__})"
+        return f"not a JSON object ({type(data).__name__})"
     try:
         TrialRecord.model_validate(data)
     except ValidationError as exc:
         first = exc.errors()[0]
         where = ".".join(str(p) for p in first["loc"]) or "record"
-        return None, f"{where}: {first['msg']}"
+        return " ".join(f"{where}: {first['msg']}".split())
+    return None
+
+
+def validate_record(data: Any) -> tuple[dict[str, Any] | None, str | None]:
+    """``(record, None)`` for a valid record (defaults of version 1 filled in), or
+    ``(None, reason)``: the first problem, on one line."""
+    reason = record_problem(data)
+    if reason is not None:
+        return None, reason
     filled = dict(data)
     filled.setdefault("schema_version", 1)
     filled.setdefault("attempt", 1)
-    filled.setdefault("isolation", "in-process")
+    filled.setdefault("isolation", IN_PROCESS)
     return filled, None
+
+
+def trial_record(
+    *,
+    method: str,
+    base_method: str,
+    profile: str,
+    config_hash: str,
+    oracle: bool,
+    capabilities: list[str],
+    isolation: Isolation,
+    provenance: dict[str, Any],
+    system: str,
+    split: str,
+    protocol: str,
+    trial: int,
+    attempt: int,
+    regime: str | None,
+    status: Status,
+    error: str | None,
+    metrics: dict[str, Any],
+    diagnostics: dict[str, Any],
+    timing: dict[str, Any],
+    finished_at: str,
+) -> dict[str, Any]:
+    """The record of one trial attempt at the current schema version, as the results store
+    writes it (``ResultsFile.append`` validates it against ``TrialRecord``). The fields and
+    their order are those of every record written since version 2."""
+    return {
+        "schema_version": SCHEMA_VERSION,
+        "method": method,
+        "base_method": base_method,
+        "profile": profile,
+        "config_hash": config_hash,
+        "oracle": oracle,
+        "capabilities": capabilities,
+        "isolation": isolation,
+        "provenance": provenance,
+        "system": system,
+        "split": split,
+        "protocol": protocol,
+        "trial": trial,
+        "attempt": attempt,
+        "regime": regime,
+        "status": status,
+        "error": error,
+        "metrics": metrics,
+        "diagnostics": diagnostics,
+        "timing": timing,
+        "finished_at": finished_at,
+    }

@@ -4,8 +4,10 @@ moment it finishes, one file per method, profile, system and split.
 It is safe under crashes and concurrent runs: every file has a lock (``<file>.lock``) that
 a run holds while it decides what is pending and appends; a torn last line (a kill or power
 loss mid-write) is moved to ``<file>.torn`` before the next append, so it never swallows
-the record written after it; every line is validated against the record schema on read
-(``pidm_bench.store.record_schema``), and a bad one is named by file and line, left out and
+the record written after it. Every record is validated against the record schema
+(``pidm_bench.store.record_schema``) when it is written, where a malformed one is refused
+with an ``InvalidRecordError`` and nothing is written, and again on read (for records of
+older code, or damaged on disk), where a bad line is named by file and line, left out and
 counted, never a crash; records read twice (the same trial and attempt) are counted once,
 with a warning.
 """
@@ -25,13 +27,19 @@ import pandas as pd
 from filelock import FileLock
 
 from pidm_bench.core.arrays import json_default
+from pidm_bench.core.errors import BenchError
+from pidm_bench.core.kinds import FAILED
 from pidm_bench.data.protocols import DEFAULT_PROTOCOL
 from pidm_bench.science.metrics import PAPER_NAN_SCORE
-from pidm_bench.store.record_schema import validate_record
+from pidm_bench.store.record_schema import record_problem, validate_record
 
 SCORE = "m.rmse_paper"  # the paper's rule: NaN -> 999, clipped to 1e6
 
 DEFAULT_RESULTS = Path("results")
+
+
+class InvalidRecordError(BenchError, ValueError):
+    """A record refused by the store on write (it does not match the record schema)."""
 
 
 class StaleResultWarning(UserWarning):
@@ -96,7 +104,13 @@ class ResultsFile:
         return scan_file(self.path)
 
     def append(self, record: dict[str, Any]) -> None:
+        """Append ``record`` (flushed to disk) under the lock. The line is checked first, as a
+        later read will parse it: a record that is not valid raises an InvalidRecordError
+        naming the field, and the file is left as it was."""
         line = json.dumps(record, default=json_default, allow_nan=True) + "\n"
+        reason = record_problem(json.loads(line))
+        if reason is not None:
+            raise InvalidRecordError(f"{self.path}: refused to write an invalid record: {reason}")
         with self.lock:
             self._repair_torn_tail()
             with open(self.path, "a", encoding="utf-8") as f:
@@ -126,11 +140,6 @@ class ResultsFile:
             TornLineWarning,
             stacklevel=3,
         )
-
-
-def append_record(path: Path, record: dict[str, Any]) -> None:
-    """Append one record to ``path`` under its lock (see ``ResultsFile``)."""
-    ResultsFile(path).append(record)
 
 
 def scan_file(path: Path) -> Scan:
@@ -320,5 +329,5 @@ def latest(frame: pd.DataFrame) -> pd.DataFrame:
     frame = frame.drop_duplicates(["method", "system", "split", "protocol", "trial"], keep="last").copy()
     if SCORE not in frame:
         frame[SCORE] = np.nan
-    frame.loc[frame["status"] == "failed", SCORE] = PAPER_NAN_SCORE
+    frame.loc[frame["status"] == FAILED, SCORE] = PAPER_NAN_SCORE
     return frame

@@ -4,8 +4,9 @@
   and the per-trial RMSE, shared by the tuner and the scripts under ``benchmarks/``;
 * ``space``: the search-space specs a method declares (``Method.search_space``);
 * ``budget``: the per-trial CPU-time caps and the epoch monitor that prunes;
-* ``study``: one optuna study per (method, system) and its JSON record;
-* ``command``: ``pidm-bench tune``.
+* ``study``: one optuna study per (method, system) and its JSON record.
+
+``pidm-bench tune`` (``pidm_bench.cli.tune``) runs a study from the command line.
 
 The modules that need optuna import it themselves, so importing this package does not.
 """

@@ -29,12 +29,12 @@ from typing import Any
 from pidm_bench.core.errors import BenchError
 from pidm_bench.core.interface import Method
 from pidm_bench.core.registry import get_method
+from pidm_bench.core.search_space import Spec, describe, space_for, suggest
 from pidm_bench.data.api import load_validation_trials
-from pidm_bench.execution.batching import make_batch, make_training_data
+from pidm_bench.data.batching import make_batch, make_training_data
 from pidm_bench.store.provenance import config_hash
 from pidm_bench.systems import System, get_system
 from pidm_bench.tuning.budget import FIT_CAP_CPU_S, RECONSTRUCT_CAP_CPU_S, EpochMonitor, OverCap, cpu_limit
-from pidm_bench.tuning.space import Spec, describe, space_for, suggest
 from pidm_bench.tuning.validation import (
     held_out_trials,
     quiet_configuration,

@@ -13,12 +13,13 @@ import json
 from pathlib import Path
 
 from pidm_bench.data.protocols import get_protocol
-from pidm_bench.render.aggregate import load_cards
 from pidm_bench.render.formats import ASSETS, SITE_DATA, HtmlTable, write_index
 from pidm_bench.render.site.inputs import SiteInputs
 from pidm_bench.render.site.leaderboard import summary_table
 from pidm_bench.render.site.page import Link, Links, Section, Table, Text
 from pidm_bench.render.verdict import HEADERS, verdict_rows
+from pidm_bench.science.statistics import ALPHA
+from pidm_bench.store.dynamics_card import load_cards
 from pidm_bench.systems import get_system
 
 
@@ -74,8 +75,8 @@ def write_index_page(inputs: SiteInputs) -> list[Path]:
         notes = [
             "Effect sizes: ratio of mean RMSE over the same trials (< 1: the first method is more "
             "accurate) with a paired bootstrap 95% CI; 'better' needs the CI below 1 and the paired "
-            "Wilcoxon test (Holm-adjusted within the claim) below 0.05. The reproduction report sets each "
-            "of the paper's numbers beside ours (pidm-bench compare-paper)."
+            f"Wilcoxon test (Holm-adjusted within the claim) below {ALPHA:g}. The reproduction report sets "
+            "each of the paper's numbers beside ours (pidm-bench compare-paper)."
         ]
         sections = [
             Section(

@@ -2,9 +2,10 @@
 records, the dynamics cards, the tuning studies and the saved reconstructions.
 
 Everything about a method comes from its records (capabilities, provenance, timing) and
-files beside them: the site knows no method by name. The readers of files whose layout
-other parts of the suite still change (the dynamics cards, the tuning studies) are one
-small function each and take what is there.
+files beside them: the site knows no method by name. The dynamics cards are read through
+their typed model (:mod:`pidm_bench.store.dynamics_card`); the tuning studies, whose
+layout other parts of the suite still change, by one small function that takes what is
+there.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from pidm_bench.data.splits import TEST_SPLITS
 from pidm_bench.render.formats import fmt
 from pidm_bench.render.leaderboard import _method_label
 from pidm_bench.science.statistics import summarise
+from pidm_bench.store.dynamics_card import card_path, load_card
 from pidm_bench.store.reconstructions import read_reconstructions, reconstructions_dir
 from pidm_bench.store.results import SCORE, Records, latest, load_records, records_frame, results_file
 from pidm_bench.systems import SYSTEM_NAMES
@@ -114,7 +116,7 @@ def slug(name: str) -> str:
 
 
 @dataclass
-class DynamicsCard:
+class CardSummary:
     """What the site shows of a system's dynamics card: the canonical spectrum (rows of
     exponent index, ours, standard error, literature), facts (label, value), the regime
     counts per split, and the Markdown card itself."""
@@ -125,18 +127,22 @@ class DynamicsCard:
     markdown: str
 
 
-def read_card(out_dir: Path, system: str) -> DynamicsCard | None:
-    """The dynamics card ``<out>/dynamics/<system>.json`` (and ``.md``) as far as it has the
-    fields read here (its layout may still change: anything missing is left out); None when
-    there is no card."""
-    folder = Path(out_dir) / "dynamics"
-    json_path, md_path = folder / f"{system}.json", folder / f"{system}.md"
+def read_card(out_dir: Path, system: str) -> CardSummary | None:
+    """What the site shows of the dynamics card ``<out>/dynamics/<system>.json`` (read by
+    :func:`~pidm_bench.store.dynamics_card.load_card`, which stops on a malformed card) and
+    its Markdown ``.md``: only the Markdown when there is no JSON; None when there is
+    neither."""
+    json_path = card_path(out_dir, system)
+    md_path = json_path.with_suffix(".md")
     if not json_path.is_file() and not md_path.is_file():
         return None
-    card = json.loads(json_path.read_text()) if json_path.is_file() else {}
-    canonical = card.get("canonical") or {}
-    literature = list((card.get("literature") or {}).get("exponents") or [])
-    exponents, stderr = canonical.get("exponents") or [], canonical.get("stderr") or []
+    markdown = md_path.read_text() if md_path.is_file() else ""
+    if not json_path.is_file():
+        return CardSummary([], [], {}, markdown)
+    card = load_card(json_path)
+    canonical = card.canonical
+    literature = list(card.literature.exponents) if card.literature is not None else []
+    exponents, stderr = canonical.exponents, canonical.stderr
     spectrum = [
         [
             f"λ{i + 1}",
@@ -146,24 +152,20 @@ def read_card(out_dir: Path, system: str) -> DynamicsCard | None:
         ]
         for i, lam in enumerate(exponents)
     ]
-    stiffness = canonical.get("stiffness") or {}
+    stiffness = canonical.stiffness
     facts = [
         [name, fmt(value, 3)]
         for name, value in (
-            ("regime at the canonical parameters", canonical.get("label")),
-            ("positive exponents", canonical.get("n_positive")),
-            ("Kaplan-Yorke dimension", canonical.get("kaplan_yorke")),
-            ("stiffness ratio (median)", stiffness.get("ratio_median")),
-            ("Jacobian spectral radius (max)", stiffness.get("radius_max")),
+            ("regime at the canonical parameters", canonical.label),
+            ("positive exponents", canonical.n_positive),
+            ("Kaplan-Yorke dimension", canonical.kaplan_yorke),
+            ("stiffness ratio (median)", stiffness.ratio_median if stiffness is not None else None),
+            ("Jacobian spectral radius (max)", stiffness.radius_max if stiffness is not None else None),
         )
         if value is not None
     ]
-    regimes = {
-        split: dict(entry.get("label_counts") or {})
-        for split, entry in (card.get("splits") or {}).items()
-        if isinstance(entry, dict)
-    }
-    return DynamicsCard(spectrum, facts, regimes, md_path.read_text() if md_path.is_file() else "")
+    regimes = {split: dict(entry.label_counts) for split, entry in card.splits.items()}
+    return CardSummary(spectrum, facts, regimes, markdown)
 
 
 @dataclass

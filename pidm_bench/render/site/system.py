@@ -18,7 +18,9 @@ import numpy as np
 import pandas as pd
 
 import pidm_bench.render.site.figures as figures
+from pidm_bench.core.kinds import FAILED
 from pidm_bench.data.api import load_test_set
+from pidm_bench.data.splits import TEST_SPLITS
 from pidm_bench.data.store import TestSet
 from pidm_bench.render.aggregate import truth_mle
 from pidm_bench.render.formats import HtmlTable, fmt
@@ -118,7 +120,7 @@ class SystemPage:
         return self._test_sets[split]
 
     def parameters(self) -> Section:
-        ranges = {split: self.system.ranges(split) for split in ("id", "ood")}
+        ranges = {split: self.system.ranges(split) for split in TEST_SPLITS}
         rows = [
             [
                 name,
@@ -312,7 +314,7 @@ class SystemPage:
         for method in estimators(records):
             for split in self.inputs.splits(name):
                 trials = self.inputs.trials(name, split)
-                g = trials[(trials.method == method) & (trials.status != "failed")]
+                g = trials[(trials.method == method) & (trials.status != FAILED)]
                 columns = [f"m.param_estimates.{p}" for p in self.system.param_names]
                 if g.empty or any(c not in g for c in columns):
                     continue
@@ -331,7 +333,7 @@ class SystemPage:
         if not points:
             return Section("estimates", "Parameter estimates", [])
         ranges = {
-            p: {split: tuple(self.system.ranges(split)[j]) for split in ("id", "ood")}
+            p: {split: tuple(self.system.ranges(split)[j]) for split in TEST_SPLITS}
             for j, p in enumerate(self.system.param_names)
         }
         path = figures.estimates(

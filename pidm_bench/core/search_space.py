@@ -11,12 +11,12 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from pidm_bench.core.errors import ConfigError
-from pidm_bench.systems import System
 
 if TYPE_CHECKING:
     import optuna
 
     from pidm_bench.core.interface import Method
+    from pidm_bench.systems import System
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,9 @@
-"""``pidm-bench checkpoints``: which trained models ship with the package, whether they
-are the models the current profiles ask for, whether the models trained here (the model
-cache, e.g. after ``reproduce.sh --retrain``) are them byte for byte, and writing them
-from the model cache."""
+"""The trained models shipped with the package as rows: which ship and whether they are the
+models the current profiles ask for (``shipped_rows``), whether the models trained here
+(the model cache, e.g. after ``reproduce.sh --retrain``) are them byte for byte
+(``compare_rows``), and writing them from the model cache (``export_checkpoints``). Built on
+``pidm_bench.store.shipped`` and ``pidm_bench.store.model_cache``; ``pidm-bench
+checkpoints`` prints them."""
 
 from __future__ import annotations
 

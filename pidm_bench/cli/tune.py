@@ -7,24 +7,21 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from pidm_bench.core.interface import PROFILES
+from pidm_bench.cli.arguments import POSITIVE_INT, add_out, add_profile
 
 DEFAULT_OUT = Path("leaderboard") / "tuning"
 
 
-def add_tune_parser(subparsers: Any) -> None:
-    """Register ``tune`` on the CLI's subparsers."""
-    from pidm_bench.cli import _POSITIVE_INT  # here: the CLI module imports this one
-
-    p = subparsers.add_parser(
+def add_tune(sub: Any) -> None:
+    p = sub.add_parser(
         "tune",
         help="tune a method's cpu profile on validation (optuna TPE, CPU-time caps per trial)",
     )
     p.add_argument("--method", required=True, help="pidm-dp, csdi, gru-ode or esn")
     p.add_argument("--system", required=True, help="one system, e.g. lorenz63")
-    p.add_argument("--trials", type=_POSITIVE_INT, default=16, help="trials of the study (default 16)")
-    p.add_argument("--out", default=str(DEFAULT_OUT), help=f"the study file's folder (default {DEFAULT_OUT})")
-    p.add_argument("--profile", default="cpu", choices=PROFILES, help="the profile the trials override")
+    p.add_argument("--trials", type=POSITIVE_INT, default=16, help="trials of the study (default 16)")
+    add_out(p, default=str(DEFAULT_OUT), help=f"the study file's folder (default {DEFAULT_OUT})")
+    add_profile(p, default="cpu", help="the profile the trials override")
     p.add_argument("--seed", type=int, default=0, help="the TPE sampler's seed (default 0)")
     p.set_defaults(func=cmd_tune)
 
