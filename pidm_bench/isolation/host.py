@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import importlib.util
 import os
 import shutil
 import signal
@@ -103,11 +104,21 @@ def _import_paths() -> list[str]:
     return list(seen)
 
 
-def _import_paths_in_tmp() -> list[Path]:
-    """The import folders inside /tmp (a plugin installed there): the sandbox's private /tmp
-    would hide them, so they are bound back, read-only."""
+def _paths_in_tmp() -> list[Path]:
+    """What the worker needs from inside /tmp, which the sandbox's private /tmp would hide,
+    so it is bound back, read-only: the import folders (a plugin installed there), the
+    interpreter's environment (a venv there: its ``bin/python`` and ``pyvenv.cfg``), the
+    package's own folders (an editable checkout there maps ``pidm_bench.methods`` to its
+    ``methods/``, outside every import folder) and the working directory."""
     tmp = Path("/tmp").resolve()
-    return [Path(p) for p in _import_paths() if tmp in Path(p).parents]
+    package_folders = [
+        folder
+        for name in ("pidm_bench", "pidm_bench.methods")
+        for folder in (importlib.util.find_spec(name).submodule_search_locations or [])
+    ]
+    candidates = [*_import_paths(), sys.prefix, *package_folders, os.getcwd()]
+    inside = {Path(c).resolve(): None for c in candidates}
+    return [p for p in inside if tmp in p.parents]
 
 
 def _death_cause(returncode: int | None) -> str:
@@ -156,7 +167,7 @@ class WorkerHost:
                 argv,
                 hidden=self.hidden,
                 writable=[cache_dir()],
-                readable=[self.private, *_import_paths_in_tmp()],
+                readable=[self.private, *_paths_in_tmp()],
                 gpu=self.request.device.startswith("cuda"),
             )
         env = {

@@ -54,17 +54,18 @@ def wrap(
     gpu: bool = False,
     cwd: Path | None = None,
 ) -> list[str]:
-    """``argv`` under bubblewrap. ``writable`` folders are bound read-write, ``readable``
-    ones read-only on top of the private /tmp, and every existing ``hidden`` path is
-    covered last (so a hidden folder inside the cache stays hidden)."""
+    """``argv`` under bubblewrap. ``readable`` folders are bound read-only on top of the
+    private /tmp, then ``writable`` ones read-write (so a cache inside a readable checkout
+    stays writable), and every existing ``hidden`` path is covered last (so a hidden folder
+    inside the cache or the checkout stays hidden)."""
     cmd = [require(), "--ro-bind", "/", "/"]
     cmd += ["--dev-bind", "/dev", "/dev"] if gpu else ["--dev", "/dev"]
     cmd += ["--proc", "/proc", "--tmpfs", "/tmp"]
+    for path in readable:
+        cmd += ["--ro-bind", str(path), str(path)]
     for path in writable:
         path.mkdir(parents=True, exist_ok=True)
         cmd += ["--bind", str(path), str(path)]
-    for path in readable:
-        cmd += ["--ro-bind", str(path), str(path)]
     for path in hidden:
         if path.is_dir():
             cmd += ["--tmpfs", str(path)]
