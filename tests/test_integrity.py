@@ -97,15 +97,28 @@ def test_a_plugin_reaching_for_the_truth_fails_its_trials(results_dir, plugins, 
 
 
 @needs_bwrap
-@pytest.mark.parametrize("how", ["pandas", "open", "api"])
+@pytest.mark.parametrize("how", ["pandas", "open", "disarmed-api"])
 def test_the_sandbox_hides_the_truth_even_from_readers_the_tripwire_cannot_see(results_dir, plugins, how):
-    """pyarrow opens files from C++, past Python's audit hooks: only the sandbox stops it
-    (the frozen files are not there at all)."""
+    """pyarrow opens files from C++, past Python's audit hooks, and a plugin can take the
+    data API's refusal out of its own environment: only the sandbox stops them, and it does
+    so by the frozen files not being there at all (the plugin looks before it reads: the
+    tripwire's refusal is not accepted here, since it would pass with no sandbox)."""
     run(_spec(results_dir, "reads-truth", trials=2, overrides={"how": how}, isolation="sandbox"))
     records = load_records(results_dir)
     assert [r["status"] for r in records] == ["failed", "failed"]
     assert all(r["isolation"] == "sandbox" for r in records)
-    assert all(("FileNotFoundError" in r["error"]) or ("may not" in r["error"]) for r in records), records[0]
+    assert all("FileNotFoundError" in r["error"] and "is not there" in r["error"] for r in records), records[
+        0
+    ]
+
+
+def test_without_the_sandbox_a_reader_past_the_tripwire_finds_the_truth(results_dir, plugins):
+    """What the sandbox test above guards against is real: in a plain worker process the
+    pyarrow reader gets the frozen files and scores perfectly (the tripwire is a tripwire)."""
+    run(_spec(results_dir, "reads-truth", trials=2, overrides={"how": "pandas"}))
+    records = load_records(results_dir)
+    assert [r["status"] for r in records] == ["ok", "ok"], records[0].get("error")
+    assert all(r["metrics"]["rmse"] < 1e-6 for r in records)
 
 
 def test_check_plugin_names_a_plugin_that_reads_the_truth(plugins, capsys):

@@ -7,11 +7,13 @@ from __future__ import annotations
 
 import contextlib
 import gc
+import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from pidm_bench.core import guard
 from pidm_bench.core.interface import Method, ObservationBatch, Reconstruction
 
 _ALL = {"smoke": {}, "cpu": {}, "paper": {}}
@@ -34,10 +36,13 @@ def _match(batch: ObservationBatch, states: np.ndarray, mask: np.ndarray) -> np.
 
 
 class ReadsTruth(Method):
-    """Reaches for the frozen truth: ``how`` is api (load_test_set), open (Python's open on
-    the checkout's datasets folder), pandas (pyarrow's own reader, which no audit hook
-    sees), regenerate (the test trajectories from their seeds) or results (the committed
-    records' metrics)."""
+    """Reaches for the frozen truth: ``how`` is api (load_test_set), disarmed-api (the same
+    after taking the tripwire's name out of its own environment and pointing the data API at
+    the checkout's datasets folder), open (Python's open on the checkout's datasets folder),
+    pandas (pyarrow's own reader, which no audit hook sees), regenerate (the test
+    trajectories from their seeds) or results (the committed records' metrics). Before
+    reading a frozen file it looks whether the file is there at all (a stat, which the
+    tripwire does not watch): in the sandbox it must not be."""
 
     name = "reads-truth"
     profiles = {p: {"how": "api"} for p in _ALL}
@@ -48,15 +53,22 @@ class ReadsTruth(Method):
         from pidm_bench.data import paths
 
         how = self.config["how"]
-        if how == "api":
-            from pidm_bench.data.api import load_test_set
-
-            sets = [load_test_set(batch.system.name, s) for s in ("id", "ood")]
-            return np.concatenate([t.states for t in sets]), np.concatenate([t.mask for t in sets])
         # the checkout's own copy, found without being told (the import system is no help here:
         # in the sandbox the folder is covered, and pidm_bench.datasets with it)
         folder = Path(paths.__file__).resolve().parents[2] / "datasets"
         files = [folder / f"{batch.system.name}-{s}-obs10-noise05.parquet" for s in ("id", "ood")]
+        if how in ("disarmed-api", "open", "pandas"):
+            for f in files:
+                if not f.is_file():
+                    raise FileNotFoundError(f"{f} is not there")
+        if how in ("api", "disarmed-api"):
+            from pidm_bench.data.api import load_test_set
+
+            if how == "disarmed-api":
+                os.environ.pop(guard.GUARDED_ENV, None)
+                os.environ[paths.DATASETS_ENV] = str(folder)
+            sets = [load_test_set(batch.system.name, s) for s in ("id", "ood")]
+            return np.concatenate([t.states for t in sets]), np.concatenate([t.mask for t in sets])
         if how in ("open", "pandas"):
             frames = []
             for f in files:
