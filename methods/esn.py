@@ -37,10 +37,10 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
-from pidm_bench.methods.common.observations import observe_split
 
 from pidm_bench.core.interface import Capabilities, Method, ObservationBatch, Reconstruction, TrainingData
-from pidm_bench.tuning.space import FloatRange, IntRange
+from pidm_bench.core.search_space import FloatRange, IntRange
+from pidm_bench.methods.common.observations import observe_split
 
 _SHARED = {
     "units": 500,
@@ -138,11 +138,19 @@ class ESN(Method):
         )
         return w_in, (w * (c["spectral_radius"] / radius)).toarray()
 
-    def _step(self, r: np.ndarray, u: np.ndarray, input_scale: float | np.ndarray) -> np.ndarray:
-        """One leaky reservoir update for a batch: r (B, n), u (B, D), input weights
-        ``input_scale * w_in_unit`` (a scalar, or one scale per row, shape (B, 1))."""
+    def _step(self, r: np.ndarray, u: np.ndarray, input_scales: np.ndarray) -> np.ndarray:
+        """One leaky reservoir update for J blocks of B rows: r (J, B, n), u (J, B, D), input
+        weights ``input_scales[j] * w_in_unit`` for block j (input_scales (J,)).
+
+        ``np.matmul`` on the (J, B, .) stacks makes one BLAS call per block of B rows, the
+        call that block makes alone, so its rows come out bitwise as they do alone: BLAS picks
+        its kernel from the shape of a call (GEMV for one row, OpenBLAS's small-matrix kernels
+        on AVX-512 CPUs up to M N K = 100^3, a threaded split above a size) and the rounding
+        comes with the kernel, so one (J B, n) product would put a block's rows on another
+        kernel than its own."""
         a = self.config["leak"]
-        return (1.0 - a) * r + a * np.tanh(r @ self.w_res.T + input_scale * (u @ self.w_in_unit.T))
+        drive = np.matmul(r, self.w_res.T) + input_scales[:, None, None] * np.matmul(u, self.w_in_unit.T)
+        return (1.0 - a) * r + a * np.tanh(drive)
 
     def _features(self, r: np.ndarray) -> np.ndarray:
         """Readout features ``[1, r, r_even^2]`` of reservoir states r (..., n)."""
@@ -152,13 +160,18 @@ class ESN(Method):
         return np.concatenate(parts, axis=-1)
 
     def _teacher_forced(self, u: np.ndarray, input_scale: float) -> np.ndarray:
-        """Reservoir states r_1..r_{L-1} (N, L-1, n) driven by the true inputs u (N, L, D)."""
-        r = np.zeros((u.shape[0], self.config["units"]))
-        states = np.empty((u.shape[0], u.shape[1] - 1, r.shape[1]))
-        for t in range(u.shape[1] - 1):
-            r = self._step(r, u[:, t], input_scale)
-            states[:, t] = r
-        return states
+        """Reservoir states r_1..r_{L-1} (..., N, L-1, n) driven by the true inputs u (..., N, L, D);
+        each block of N trajectories (one per index of the leading axes) is driven as its own
+        batch (``_step``), so it comes out as it does alone."""
+        blocks = u.reshape((-1,) + u.shape[-3:])
+        n_blocks, n_traj, n_steps, _ = blocks.shape
+        scales = np.full(n_blocks, float(input_scale))
+        r = np.zeros((n_blocks, n_traj, self.config["units"]))
+        states = np.empty((n_blocks, n_traj, n_steps - 1, r.shape[-1]))
+        for t in range(n_steps - 1):
+            r = self._step(r, blocks[:, :, t], scales)
+            states[:, :, t] = r
+        return states.reshape(u.shape[:-2] + states.shape[-2:])
 
     def _closed_loop(
         self, mask: np.ndarray, y_norm: np.ndarray, w_outs: np.ndarray, input_scales: np.ndarray
@@ -170,46 +183,49 @@ class ESN(Method):
         observed entries, as under partial observation); before the first observation the
         first observed value is held.
 
-        The K readouts run as one batch of K x B rows (row k B + b: trial b under readout
-        k), so each step reads the reservoir matrix once for all of them, which is what
-        makes validating a fit's candidate readouts cheap; every row comes out as it would
-        alone."""
-        n_trials, n_steps, dim = y_norm.shape
+        The K readouts run as one batch of K blocks of B trials (block k: the trials under
+        readout k), so a step is one numpy call per operation for all of them, which is what
+        makes validating a fit's candidate readouts cheap; each block's products are their own
+        BLAS calls (``_step``; the readout: one (B, F) @ (F, D) call per block), so every block
+        comes out bitwise as it does alone."""
+        n_trials, n_steps, _ = y_norm.shape
         k = len(w_outs)
         entries = np.broadcast_to(mask[..., None], y_norm.shape) if mask.ndim == 2 else mask
         first = entries.any(axis=-1).argmax(axis=1)
         held = y_norm[np.arange(n_trials), first]
-        first, entries, y_rows = np.tile(first, k), np.tile(entries, (k, 1, 1)), np.tile(y_norm, (k, 1, 1))
-        out = np.broadcast_to(np.tile(held, (k, 1))[:, None], y_rows.shape).copy()
-        scales = np.repeat(np.asarray(input_scales, dtype=float), n_trials)[:, None]
+        out = np.broadcast_to(held[None, :, None], (k,) + y_norm.shape).copy()
+        scales = np.asarray(input_scales, dtype=float)
         w_t = np.asarray(w_outs).transpose(0, 2, 1)
-        r = np.zeros((k * n_trials, self.config["units"]))
-        u = out[:, 0]
+        r = np.zeros((k, n_trials, self.config["units"]))
+        u = out[:, :, 0]
         clip = self.config["clip"]
         for t in range(n_steps - 1):
             started = (t >= first)[:, None]
             r = np.where(started, self._step(r, u, scales), r)
-            pred = np.matmul(self._features(r).reshape(k, n_trials, -1), w_t).reshape(-1, dim)
-            u = np.where(entries[:, t + 1], y_rows[:, t + 1], np.clip(pred, -clip, clip))
-            out[:, t + 1] = np.where(started, u, out[:, t + 1])
-        return out.reshape(k, n_trials, n_steps, dim)
+            pred = np.matmul(self._features(r), w_t)
+            u = np.where(entries[:, t + 1], y_norm[:, t + 1], np.clip(pred, -clip, clip))
+            out[:, :, t + 1] = np.where(started, u, out[:, :, t + 1])
+        return out
 
     def _readouts(self, u: np.ndarray, input_scale: float) -> dict[tuple[float, float], np.ndarray]:
         """Ridge readouts ``W_out = Y F^T (F F^T + beta I)^-1``, one per (training noise,
         ridge beta) of the grids, from teacher forcing on u (N, L, D) plus input noise of
-        that std; the noise levels drive the reservoir as one batch (one read of the
-        reservoir matrix per step for all of them)."""
+        that std; the noise levels drive the reservoir as one batch (one numpy call per
+        operation and step for all of them), each level its own block of N trajectories, which
+        comes out as it does alone."""
         c = self.config
         noises = c["noise_grid"]
-        noisy = [
-            u + noise * np.random.default_rng([c["seed"], int(noise * 1e6)]).standard_normal(u.shape)
-            for noise in noises
-        ]
-        driven = self._teacher_forced(np.concatenate(noisy), input_scale)
+        noisy = np.stack(
+            [
+                u + noise * np.random.default_rng([c["seed"], int(noise * 1e6)]).standard_normal(u.shape)
+                for noise in noises
+            ]
+        )
+        driven = self._teacher_forced(noisy, input_scale)
         targets = u[:, c["washout"] + 1 :].reshape(-1, u.shape[-1])
         readouts = {}
         for j, noise in enumerate(noises):
-            feats = self._features(driven[j * len(u) : (j + 1) * len(u), c["washout"] :])
+            feats = self._features(driven[j, :, c["washout"] :])
             feats = feats.reshape(-1, self._n_features())
             gram, cross = feats.T @ feats, feats.T @ targets
             for beta in c["ridge_grid"]:

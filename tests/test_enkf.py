@@ -13,6 +13,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
+
+from pidm_bench.core.interface import ObservationBatch, TrainingData
+from pidm_bench.core.registry import get_method
+from pidm_bench.data.api import load_validation_trials
+from pidm_bench.data.batching import make_batch, make_training_data
+from pidm_bench.data.normalisation import Normalisation
 from pidm_bench.methods.enkf import AugmentedEnKF, AugmentedEnKS, EnKF, EnKS
 from pidm_bench.methods.ensemble import (
     Climatology,
@@ -23,12 +29,6 @@ from pidm_bench.methods.ensemble import (
     run_filter,
 )
 from pidm_bench.methods.ensemble.twin import lorenz63_smoother_check, run_twin, sakov2012_lorenz63
-
-from pidm_bench.core.interface import ObservationBatch, TrainingData
-from pidm_bench.core.registry import get_method
-from pidm_bench.data.api import load_validation_trials
-from pidm_bench.data.normalisation import Normalisation
-from pidm_bench.execution.batching import make_batch, make_training_data
 from pidm_bench.science.integrators import rk4_integrate
 from pidm_bench.science.metrics import mape
 from pidm_bench.systems import SYSTEM_NAMES, get_system
@@ -400,23 +400,42 @@ def test_augmented_smoother_is_a_registered_parameter_estimator_and_no_oracle():
 
 
 def test_augmented_smoother_beats_the_augmented_filter_on_lorenz63_validation_trials():
-    """val[0:6] without true parameters: the smoother's state RMSE is below 0.9 times the
-    filter's on every trial (seen: 0.60 to 0.84 times), and its parameter MAPE, averaged
-    over trials and parameters, is no worse (seen: 1.9 against 3.1%; on val[10:100] the two
-    are level) and far below the midpoint estimator's (11.6%)."""
+    """val[0:30] without true parameters, each trial's smoother RMSE paired with its filter
+    RMSE: the geometric mean of the ratios is below 0.9 and the smoother is the better of
+    the two on at least two thirds of the trials; its parameter MAPE, averaged over
+    parameters, is level with the filter's (the paired mean difference within three of its
+    standard errors) and both are far below the midpoint estimator's.
+
+    A claim about the mean over trials, not about every trial: the validation trajectories
+    are regenerated from their seeds, and scipy's DOP853 combines its stages with np.dot (a
+    BLAS gemv), which rounds differently under OpenBLAS's SkylakeX kernels than under the
+    Haswell ones the manifest was built with; the transient turns that into other
+    trajectories on the same attractor for the chaotic trials (4 of val[0:6]). Measured
+    (Haswell kernels / SkylakeX kernels): geometric-mean ratio 0.72 / 0.71, smoother better
+    on 27 / 29 of 30 trials, but below 0.9 times the filter on only 25 of 30 on both (83 /
+    80 of 100 on val[0:100]; one trial of val[0:6] at 0.97 on SkylakeX, none on Haswell),
+    so no per-trial margin holds; MAPE 3.8 against 3.8% / 3.1 against 3.2% (paired
+    differences -0.06 +- 0.30 / -0.10 +- 0.39), on val[0:6] 1.9 against 3.1% / 2.7 against
+    1.8%; the midpoint estimator's 13.2%. With the same trajectories the filter's and the
+    smoother's RMSEs agree to 4e-6 under the two kernels: the filter does not amplify
+    rounding."""
     val, _ = _lorenz_validation()
-    trials = list(range(6))
+    trials = list(range(30))
     batch = make_batch(val, trials)
     assert batch.true_params is None
     filtered = _validation_method(AugmentedEnKF).reconstruct(batch)
     smoothed = _validation_method(AugmentedEnKS).reconstruct(batch)
     rmse_f = rmse_per_trial(filtered.states, val.states[trials])
     rmse_s = rmse_per_trial(smoothed.states, val.states[trials])
-    assert np.all(rmse_s < 0.9 * rmse_f), (rmse_s, rmse_f)
-    mape_f = mape(filtered.params, val.params[trials]).mean()
-    mape_s = mape(smoothed.params, val.params[trials]).mean()
+    log_ratio = np.log(rmse_s / rmse_f)
+    assert np.exp(log_ratio.mean()) < 0.9, (rmse_s / rmse_f, rmse_f)
+    assert np.sum(log_ratio < 0) >= 2 * len(trials) / 3, (rmse_s / rmse_f, rmse_f)
+    mape_f = mape(filtered.params, val.params[trials]).mean(axis=1)
+    mape_s = mape(smoothed.params, val.params[trials]).mean(axis=1)
+    difference = mape_s - mape_f
+    assert difference.mean() <= 3 * difference.std(ddof=1) / np.sqrt(len(trials)), (mape_s, mape_f)
     prior = mape(LORENZ.midpoint_params(), val.params[trials]).mean()
-    assert mape_s <= mape_f < 0.5 * prior, (mape_s, mape_f, prior)
+    assert max(mape_s.mean(), mape_f.mean()) < 0.5 * prior, (mape_s.mean(), mape_f.mean(), prior)
 
 
 def test_smoothed_parameters_are_the_final_filter_mean_undamped_and_a_smoothed_track_damped():

@@ -8,20 +8,23 @@ import numpy as np
 import pytest
 import scipy.linalg
 import torch
-from pidm_bench.methods.common.observations import observe_split
-from pidm_bench.methods.csdi import CSDI
-from pidm_bench.methods.csdi.diffusion import QuadSchedule, random_cond_mask, window_owner, window_starts
-from pidm_bench.methods.esn import ESN
-from pidm_bench.methods.gru_ode import GRUODE
-from pidm_bench.methods.interpolation import LinearInterp
 
 from pidm_bench.core.interface import ObservationBatch, TrainingData
 from pidm_bench.data.cache import trajectories
 from pidm_bench.data.generate import GeneratorSettings
 from pidm_bench.data.normalisation import Normalisation
 from pidm_bench.data.splits import get_split
+from pidm_bench.methods.common.observations import observe_split
+from pidm_bench.methods.csdi import CSDI
+from pidm_bench.methods.csdi.diffusion import QuadSchedule, random_cond_mask, window_owner, window_starts
+from pidm_bench.methods.esn import ESN
+from pidm_bench.methods.gru_ode import GRUODE
+from pidm_bench.methods.interpolation import LinearInterp
 from pidm_bench.systems import get_system
 from pidm_bench.tuning import rmse_per_trial
+
+# one worker runs this module: its module fixtures are built once (pytest-xdist loadgroup)
+pytestmark = pytest.mark.xdist_group("learned_baselines")
 
 SYSTEM = get_system("lorenz63")
 METHODS = [CSDI, GRUODE, ESN]
