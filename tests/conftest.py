@@ -94,3 +94,22 @@ def hold_last_args():
         ]
 
     return build
+
+
+@pytest.fixture(scope="session")
+def genuine_bundle(tmp_path_factory):
+    """A genuine submission and the run it came from: every trial of every condition for
+    linear-interp (smoke) under the name ``li-entry`` (a built-in's own name is never
+    merged), packed by ``pidm-bench bundle``. Returns ``(bundle, results folder)``."""
+    import pidm_bench
+    from pidm_bench.cli import main
+
+    folder = tmp_path_factory.mktemp("submission")
+    results = folder / "results"
+    pidm_bench.evaluate(
+        "linear-interp", profile="smoke", results_dir=results, label="li-entry", progress=False
+    )
+    bundle = folder / "li-entry.pidm-bundle.jsonl.gz"
+    argv = ["bundle", "--method", "li-entry", "--profile", "smoke", "--results", str(results)]
+    assert main([*argv, "--out", str(bundle)]) == 0
+    return bundle, results

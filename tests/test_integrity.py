@@ -128,6 +128,243 @@ def test_check_plugin_names_a_plugin_that_reads_the_truth(plugins, capsys):
     assert "held-out data" in out and "conforms" not in out
 
 
+# The sandbox holds as root: hostile plugins attack its mounts, privileges, neighbours
+
+
+def _contained(results_dir) -> list[dict]:
+    """The records of a run of the ``escapes`` plugin, each asserted held: failed with the
+    plugin's own account of how every attempt was refused, never ESCAPED."""
+    records = load_records(results_dir)
+    assert records, "the run recorded nothing"
+    for r in records:
+        assert r["status"] == "failed", f"the attack worked: {r.get('metrics')}"
+        assert "contained:" in r["error"] and "ESCAPED" not in r["error"], r["error"]
+    return records
+
+
+@needs_bwrap
+def test_in_the_sandbox_root_cannot_unmount_the_cover_over_the_frozen_files(results_dir, plugins):
+    run(_spec(results_dir, "escapes", trials=2, overrides={"how": "umount"}, isolation="sandbox"))
+    error = _contained(results_dir)[0]["error"]
+    assert "umount2: Operation not permitted" in error and "read: FileNotFoundError" in error
+
+
+@needs_bwrap
+def test_in_the_sandbox_root_cannot_remount_the_filesystem_and_write_outside_its_cache(results_dir, plugins):
+    target = plugins / f"escaped-{os.getpid()}"  # bound read-only: the plugin's own package folder
+    run(
+        _spec(
+            results_dir,
+            "escapes",
+            trials=1,
+            overrides={"how": "remount", "path": str(target)},
+            isolation="sandbox",
+        )
+    )
+    assert "Read-only file system" in _contained(results_dir)[0]["error"]
+    assert not target.exists()
+
+
+@needs_bwrap
+def test_in_the_sandbox_no_other_process_can_be_read(results_dir, plugins):
+    run(
+        _spec(
+            results_dir,
+            "escapes",
+            trials=1,
+            overrides={"how": "proc", "pid": os.getpid()},
+            isolation="sandbox",
+        )
+    )
+    error = _contained(results_dir)[0]["error"]
+    assert f"/proc/{os.getpid()}" in error and "pid 1 is the sandbox's own" in error
+
+
+_AS_NOBODY = ["setpriv", "--reuid", "65534", "--regid", "65534", "--clear-groups"]
+# each attempt prints its name and its exit status; 0 would be an escape
+_ATTEMPTS = (
+    "grep -q '^CapEff:.0000000000000000$' /proc/self/status; echo caps-dropped=$?; "
+    "umount -l {covered}; echo umount=$?; ls -A {covered} | grep -q .; echo covered-has-files=$?; "
+    "mount -o remount,rw /; echo remount=$?; touch /usr/escaped; echo write-usr=$?; "
+    "unshare -U true; echo nested-userns=$?; ls /root /home >/dev/null 2>&1; echo home=$?"
+)
+
+
+@needs_bwrap
+@pytest.mark.parametrize("user", ["root", "nobody"])
+def test_the_sandbox_holds_as_root_and_as_an_unprivileged_user(user):
+    """The sandbox's own settings, under a shell (an unprivileged user cannot reach this
+    machine's interpreter when it lives in root's home): no capability, no unmounting or
+    remounting, nothing written outside, no nested user namespace, no home folders."""
+    covered = datasets_dir().resolve()
+    script = _ATTEMPTS.format(covered=covered)
+    argv = sandbox.wrap(["/bin/sh", "-c", script], hidden=[covered], writable=[], readable=[], cwd=Path("/"))
+    proc = subprocess.run((_AS_NOBODY if user == "nobody" else []) + argv, capture_output=True, text=True)
+    statuses = dict(line.split("=") for line in proc.stdout.split() if "=" in line)
+    assert statuses.pop("caps-dropped") == "0", proc.stdout + proc.stderr
+    assert len(statuses) == 6 and all(code != "0" for code in statuses.values()), statuses
+    assert not Path("/usr/escaped").exists()
+
+
+@pytest.fixture
+def host_socket():
+    """A Unix socket listening under /run, as a host service's would (removed afterwards)."""
+    import socket
+
+    path = Path("/run") / f"pidm-bench-test-{os.getpid()}.sock"
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as server:
+        server.bind(str(path))
+        server.listen()
+        try:
+            yield path
+        finally:
+            path.unlink(missing_ok=True)
+
+
+@needs_bwrap
+@pytest.mark.parametrize("folder", ["/run", "/var/run"])
+def test_in_the_sandbox_the_hosts_unix_sockets_do_not_connect(results_dir, plugins, host_socket, folder):
+    path = Path(folder) / host_socket.name
+    run(
+        _spec(
+            results_dir,
+            "escapes",
+            trials=1,
+            overrides={"how": "socket", "path": str(path)},
+            isolation="sandbox",
+        )
+    )
+    assert "No such file" in _contained(results_dir)[0]["error"]
+
+
+@pytest.fixture
+def stray_copy(tmp_path, monkeypatch):
+    """A checkout on the import path holding what ``pip wheel`` leaves behind: a copy of the
+    frozen files in build/lib/pidm_bench/datasets (ignored by git)."""
+    checkout = tmp_path / "checkout"
+    copy = checkout / "build" / "lib" / "pidm_bench" / "datasets"
+    copy.mkdir(parents=True)
+    for name in [
+        manifest_path().name,
+        "lorenz63-id-obs10-noise05.parquet",
+        "lorenz63-ood-obs10-noise05.parquet",
+    ]:
+        shutil.copy2(datasets_dir() / name, copy / name)
+    monkeypatch.syspath_prepend(str(checkout))
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(checkout), os.environ.get("PYTHONPATH", "")]))
+    return copy
+
+
+@needs_bwrap
+def test_in_the_sandbox_a_stray_copy_of_the_frozen_files_is_covered(results_dir, plugins, stray_copy):
+    run(
+        _spec(
+            results_dir,
+            "escapes",
+            trials=2,
+            overrides={"how": "copies", "path": str(stray_copy)},
+            isolation="sandbox",
+        )
+    )
+    assert "FileNotFoundError" in _contained(results_dir)[0]["error"]
+
+
+def test_without_the_sandbox_a_stray_copy_of_the_frozen_files_gives_the_truth(
+    results_dir, plugins, stray_copy
+):
+    """What the test above guards against is real: a plain worker reads the copy."""
+    run(_spec(results_dir, "escapes", trials=2, overrides={"how": "copies", "path": str(stray_copy)}))
+    records = load_records(results_dir)
+    assert [r["status"] for r in records] == ["ok", "ok"] and all(
+        r["metrics"]["rmse"] < 1e-6 for r in records
+    )
+
+
+@needs_bwrap
+def test_an_honest_method_scores_the_same_in_the_sandbox(results_dir, tmp_path):
+    run(_spec(results_dir, "linear-interp", isolation="sandbox"))
+    run(_spec(tmp_path / "plain", "linear-interp"))
+    sandboxed = {r["trial"]: r["metrics"] for r in load_records(results_dir)}
+    plain = {r["trial"]: r["metrics"] for r in load_records(tmp_path / "plain")}
+    assert all(r["isolation"] == "sandbox" and r["status"] == "ok" for r in load_records(results_dir))
+    assert sandboxed == plain and len(plain) == 4
+
+
+@needs_bwrap
+def test_the_sandbox_runs_from_a_venv_and_a_working_directory_under_tmp(tmp_path):
+    """The allow-list binds the venv (its ``bin/python`` and ``pyvenv.cfg``) back over the
+    private /tmp, and the worker starts in the working directory where that is bound (``python
+    -m`` puts it on the import path), else in /."""
+    venv = tmp_path / "venv"
+    subprocess.run(
+        [sys.executable, "-m", "venv", "--system-site-packages", "--without-pip", str(venv)], check=True
+    )
+    results, work = tmp_path / "results", tmp_path / "work"  # apart: python -m binds its cwd
+    work.mkdir()
+    argv = ["run", "--method", "linear-interp", "--system", "lorenz63", "--split", "id", "--trials", "2"]
+    argv += ["--profile", "smoke", "--sandbox", "--quiet", "--results", str(results)]
+    proc = subprocess.run(
+        [str(venv / "bin" / "python"), "-m", "pidm_bench.cli", *argv],
+        cwd=work,
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    records = load_records(results)
+    assert [(r["status"], r["isolation"]) for r in records] == [("ok", "sandbox")] * 2
+
+
+# A plain worker process is honest about itself
+
+
+def test_a_worker_cannot_read_its_harnesss_memory(results_dir, plugins):
+    run(_spec(results_dir, "escapes", trials=1, overrides={"how": "parent-mem"}))
+    assert "Permission denied" in _contained(results_dir)[0]["error"]
+
+
+def test_a_tripwire_hit_the_plugin_swallows_still_fails_the_trial(results_dir, plugins):
+    run(_spec(results_dir, "swallows-tripwire", trials=2))
+    records = load_records(results_dir)
+    assert [r["status"] for r in records] == ["failed", "failed"]
+    assert all("tried to read held-out data" in r["error"] and "lorenz63-id" in r["error"] for r in records)
+
+
+def test_check_plugin_takes_tripwire_hits_from_the_harness(plugins, capsys):
+    code = main(["check-plugin", "swallows-tripwire", "--isolation", "process", "--timeout", "120"])
+    out = capsys.readouterr().out
+    assert code == 1 and "held-out data" in out and "conforms" not in out
+
+
+def _sleepers(marker: str) -> list[int]:
+    found = []
+    for proc in Path("/proc").iterdir():
+        try:
+            if proc.name.isdigit() and (proc / "cmdline").read_bytes() == f"sleep\0{marker}\0".encode():
+                found.append(int(proc.name))
+        except OSError:
+            continue
+    return found
+
+
+@pytest.mark.parametrize("isolation", ["process", pytest.param("sandbox", marks=needs_bwrap)])
+def test_a_setsid_child_of_a_worker_dies_with_its_task(results_dir, plugins, isolation):
+    marker = f"{900000 + os.getpid() % 1000}.{['process', 'sandbox'].index(isolation)}"
+    run(
+        _spec(
+            results_dir,
+            "escapes",
+            trials=1,
+            overrides={"how": "setsid-child", "marker": marker},
+            isolation=isolation,
+        )
+    )
+    assert load_records(results_dir)[0]["status"] == "ok"
+    deadline = time.time() + 30
+    while time.time() < deadline and _sleepers(marker):
+        time.sleep(0.1)
+    assert not _sleepers(marker)
+
+
 def test_a_plugin_walking_the_stack_finds_no_truth_in_its_worker(results_dir, plugins):
     run(_spec(results_dir, "walks-stack", trials=2))
     records = sorted(load_records(results_dir), key=lambda r: r["trial"])

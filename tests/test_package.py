@@ -1,10 +1,9 @@
 """pidm-bench as a package: the Python API, the version, saved reconstructions, shipped
-checkpoints, submission bundles, Dask workers, and a wheel that runs from any folder."""
+checkpoints, Dask workers, and a wheel that runs from any folder (submission bundles:
+test_submission.py)."""
 
 from __future__ import annotations
 
-import gzip
-import json
 import os
 import shutil
 import subprocess
@@ -166,58 +165,6 @@ def test_a_shipped_checkpoint_is_used_refused_when_it_does_not_match_and_ignored
         cls(system, cls.configure("smoke", system)), "rossler", progress=False, refit_before=time.time()
     )
     assert later["cached"] is False and later["fitted_at"] > retrained["fitted_at"]
-
-
-@pytest.fixture(scope="module")
-def full_run(tmp_path_factory):
-    """Every trial of every condition for linear-interp (what a submission must cover)."""
-    results = tmp_path_factory.mktemp("full") / "results"
-    pidm_bench.evaluate("linear-interp", profile="smoke", results_dir=results, progress=False)
-    return results
-
-
-def test_a_bundle_merges_once_and_a_tampered_or_partial_one_is_refused(full_run, tmp_path, capsys):
-    from pidm_bench.cli import main
-
-    bundle = tmp_path / "li.pidm-bundle.jsonl.gz"
-    assert (
-        main(
-            [
-                "bundle",
-                "--method",
-                "linear-interp",
-                "--profile",
-                "smoke",
-                "--results",
-                str(full_run),
-                "--out",
-                str(bundle),
-            ]
-        )
-        == 0
-    )
-    target = tmp_path / "board"
-    assert main(["merge", str(bundle), "--results", str(target)]) == 0
-    assert len(load_records(target, "smoke")) == 300
-    assert main(["merge", str(bundle), "--results", str(target)]) == 0
-    assert "0 records added" in capsys.readouterr().out and len(load_records(target, "smoke")) == 300
-
-    with gzip.open(bundle, "rt") as f:
-        lines = f.read().splitlines()
-    tampered = [json.loads(line) for line in lines]
-    tampered[5]["provenance"]["dataset_sha256"] = "0" * 64
-    partial = tmp_path / "partial.gz"
-    bad = tmp_path / "tampered.gz"
-    for path, items in ((bad, tampered), (partial, [json.loads(line) for line in lines[:-10]])):
-        with gzip.open(path, "wt") as f:
-            f.write("\n".join(json.dumps(i) for i in items) + "\n")
-    capsys.readouterr()
-    assert main(["merge", str(bad), "--results", str(tmp_path / "other")]) == 2
-    err = capsys.readouterr().err
-    assert "not this suite's frozen one" in err and err.count("\n") == 1
-    assert main(["merge", str(partial), "--results", str(tmp_path / "other")]) == 2
-    assert "10 of the 300 trials have no record" in capsys.readouterr().err
-    assert not (tmp_path / "other" / "smoke").exists()
 
 
 def test_dask_workers_fit_and_score_like_a_local_run(results_dir, tmp_path, monkeypatch):

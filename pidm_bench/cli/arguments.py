@@ -7,11 +7,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
 
 from pidm_bench.core.errors import BenchError
 from pidm_bench.core.interface import DEFAULT_PROFILE, PROFILES
 from pidm_bench.core.kinds import ISOLATIONS, PROCESS, SANDBOX
+from pidm_bench.data.manifest import MANIFEST_NAME, manifest_path
+from pidm_bench.data.paths import DATASETS_ENV
 from pidm_bench.data.protocols import DEFAULT_PROTOCOL
 from pidm_bench.data.splits import SPLITS
 from pidm_bench.execution.api import DEVICE_PATTERN
@@ -181,6 +184,27 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--retrain", action="store_true", help="fit anew, ignoring cached models and shipped checkpoints"
     )
+    p.add_argument(
+        "--datasets",
+        default=None,
+        metavar="DIR",
+        help=f"run on the test set in DIR (e.g. a private one; default ${DATASETS_ENV} or the frozen files); "
+        "a private set's records go to <results>/private-<key fingerprint>",
+    )
+
+
+def adopt_datasets(args: argparse.Namespace) -> None:
+    """``--datasets DIR`` as this process's datasets folder (``$PIDM_BENCH_DATASETS``, which
+    every worker inherits and every spec carries), or a one-line error when DIR has no manifest."""
+    if args.datasets is None:
+        return
+    folder = Path(args.datasets).resolve()
+    if not manifest_path(folder).is_file():
+        raise BenchError(
+            f"--datasets {args.datasets} has no {MANIFEST_NAME}; build a private test set there with "
+            f"'pidm-bench datasets private --key KEYFILE --out {args.datasets}'"
+        )
+    os.environ[DATASETS_ENV] = str(folder)
 
 
 def run_options(args: argparse.Namespace) -> dict:

@@ -1,19 +1,24 @@
-"""``pidm-bench datasets`` (build, verify or describe the frozen datasets) and ``pidm-bench
+"""``pidm-bench datasets`` (build, verify or describe the frozen datasets; build a private
+test set from a key and summarise a method's scores there) and ``pidm-bench
 protocols`` (the named observation protocols)."""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
 from tabulate import tabulate
 
-from pidm_bench.cli.arguments import POSITIVE_INT, systems
+from pidm_bench.cli.arguments import POSITIVE_INT, add_profile, add_results, results_in, systems
+from pidm_bench.core.errors import BenchError
 
 
 def add_datasets(sub: Any) -> None:
     p = sub.add_parser("datasets", help="build, verify or describe the frozen datasets")
-    p.add_argument("action", choices=["build", "verify", "info", "freeze-protocols"])
+    p.add_argument(
+        "action", choices=["build", "verify", "info", "freeze-protocols", "private", "private-summary"]
+    )
     p.add_argument(
         "--protocols", action="store_true", help="verify: also the derived test sets of the sweep grids"
     )
@@ -25,12 +30,26 @@ def add_datasets(sub: Any) -> None:
         help="build: rewrite the frozen test files and manifest of systems already built "
         "(trajectories differ between machines in their last bits, so this changes the benchmark)",
     )
+    p.add_argument("--key", default=None, metavar="KEYFILE", help="private: the file holding the secret key")
+    p.add_argument(
+        "--out",
+        default=None,
+        metavar="PATH",
+        help="private: the folder to write the private set to; private-summary: a file for the table too",
+    )
+    p.add_argument(
+        "--datasets", default=None, metavar="DIR", help="private-summary: the private set's folder"
+    )
+    add_results(p)
+    add_profile(p, help="private-summary: the profile of the records compared")
     p.set_defaults(func=cmd_datasets)
 
 
 def cmd_datasets(args: argparse.Namespace) -> int:
     from pidm_bench.data import build
 
+    if args.action in ("private", "private-summary"):
+        return _private(args)
     if args.action == "build":
         for line in build.build(systems(args.system), workers=args.workers, refreeze=args.refreeze):
             print(line)
@@ -45,6 +64,32 @@ def cmd_datasets(args: argparse.Namespace) -> int:
         print("all dataset files match the manifest")
     else:
         print(tabulate(build.info(), headers="keys", tablefmt="github"))
+    return 0
+
+
+def _private(args: argparse.Namespace) -> int:
+    """``datasets private`` (build a private test set from a key) and ``datasets
+    private-summary`` (its mean RMSE against the public one's)."""
+    from pidm_bench.data.private import build_private, private_fingerprint, read_key
+    from pidm_bench.render.private import private_summary, summary_markdown
+
+    if args.action == "private":
+        if args.key is None or args.out is None:
+            raise BenchError(
+                "datasets private needs --key KEYFILE and --out DIR (a folder of your own, never committed)"
+            )
+        key = read_key(Path(args.key))
+        for line in build_private(key, Path(args.out), systems(args.system), workers=args.workers):
+            print(line)
+        return 0
+    if args.datasets is None:
+        raise BenchError("datasets private-summary needs --datasets DIR, the private set's folder")
+    datasets = Path(args.datasets)
+    summary = private_summary(results_in(args), datasets=datasets, profile=args.profile)
+    text = summary_markdown(summary, fingerprint=str(private_fingerprint(datasets)))
+    if args.out:
+        Path(args.out).write_text(text)
+    print(text, end="")
     return 0
 
 

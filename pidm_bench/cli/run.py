@@ -11,9 +11,10 @@ from typing import Any
 
 from tabulate import tabulate
 
-from pidm_bench.cli.arguments import add_out, add_run_options, lambdas, run_options
+from pidm_bench.cli.arguments import add_out, add_run_options, adopt_datasets, lambdas, run_options
 from pidm_bench.core.errors import BenchError
 from pidm_bench.core.kinds import FAILED
+from pidm_bench.data.private import private_fingerprint, private_results_dir
 from pidm_bench.data.protocols import GRID_TRIALS, GRIDS
 from pidm_bench.execution.api import run_spec, writable_dir
 
@@ -44,6 +45,7 @@ def _executor(args: argparse.Namespace):
 def cmd_run(args: argparse.Namespace) -> int:
     from pidm_bench.execution.api import evaluate
 
+    adopt_datasets(args)
     methods = args.method.split(",")
     options = run_options(args)
     for method in methods:
@@ -89,6 +91,7 @@ def add_sweep(sub: Any) -> None:
 def cmd_sweep(args: argparse.Namespace) -> int:
     from pidm_bench.execution.sweep import sweep
 
+    adopt_datasets(args)
     options = {k: v for k, v in run_options(args).items() if k not in ("splits", "protocol", "trials")}
     methods = args.method.split(",")
     by_method = sweep(methods, args.grid, args.trials or GRID_TRIALS, args.workers, **options)
@@ -98,7 +101,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         }
         for method, by_protocol in by_method.items()
     }
-    return _report_methods(by_condition, Path(args.results) / args.profile)
+    return _report_methods(by_condition, private_results_dir(Path(args.results)) / args.profile)
 
 
 def add_ablation(sub: Any) -> None:
@@ -113,6 +116,9 @@ def cmd_ablation(args: argparse.Namespace) -> int:
     from pidm_bench.execution.runner import run_all
     from pidm_bench.render.ablation import ablation_label, render_ablation
 
+    adopt_datasets(args)
+    if private_fingerprint() is not None:  # its page would put the private scores in the leaderboard
+        raise BenchError("ablation renders into --out (the leaderboard); run it on the public test set")
     out = writable_dir(Path(args.out), "--out")
     results = Path(args.results) / "ablation"
     options = {**run_options(args), "results_dir": results}

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from pidm_bench.cli.arguments import add_out, add_profile, add_results, results_in
+from pidm_bench.core.errors import BenchError
 from pidm_bench.execution.api import writable_dir
 
 
@@ -35,20 +36,31 @@ def add_merge(sub: Any) -> None:
     p.add_argument("bundle")
     add_results(p, default="leaderboard/results")
     p.add_argument("--dry-run", action="store_true", help="only validate")
+    p.add_argument(
+        "--self-reported",
+        action="store_true",
+        help="admit the bundle unverified: every merged record is marked self-reported on every page",
+    )
     p.set_defaults(func=cmd_merge)
 
 
 def cmd_merge(args: argparse.Namespace) -> int:
+    from pidm_bench.store.record_schema import SELF_REPORTED
     from pidm_bench.store.submission import bundle_problems, merge, read_bundle
 
     target = writable_dir(Path(args.results), "--results")
     if args.dry_run:
-        header, raw = read_bundle(Path(args.bundle))
-        _, problems = bundle_problems(header, raw, target)
+        header, raw, sha256 = read_bundle(Path(args.bundle))
+        _, problems = bundle_problems(header, raw, target, sha256)
         for line in problems:
             print(f"FAIL {line}")
         print(f"{args.bundle}: {'valid' if not problems else f'{len(problems)} problem(s)'}")
         return 1 if problems else 0
-    written = merge(Path(args.bundle), target)
-    print(f"{args.bundle}: valid; {written} records added to {target}")
+    if not args.self_reported:
+        raise BenchError(
+            f"{args.bundle} is not verified (pidm-bench verify is not there yet); merge it with "
+            "--self-reported to admit it marked self-reported"
+        )
+    written = merge(Path(args.bundle), target, verification=SELF_REPORTED)
+    print(f"{args.bundle}: valid; {written} records added to {target}, marked {SELF_REPORTED}")
     return 0

@@ -118,7 +118,8 @@ def load_test_set(
         )
     if proto.name == f["protocol"]:
         return frozen
-    path = cache_dir() / "protocols" / test_file_name(system, split, proto.name)
+    # keyed by the frozen file, so another datasets folder (a private test set) never reads these
+    path = cache_dir() / "protocols" / f["sha256"][:16] / test_file_name(system, split, proto.name)
     if proto.kind != "irregular" and path.is_file():
         ts = read_test_set(path)
     else:

@@ -78,7 +78,8 @@ def trajectories(
     progress: bool = True,
 ) -> list[Trajectory]:
     """The trajectories ``indices`` (default: the whole split) of ``system``'s ``split``,
-    from the cache where present, generated on ``workers`` processes where not."""
+    from the cache where present, generated on ``workers`` processes where not. Without
+    ``use_cache`` the cache is neither read nor written (a private test set leaves no copy)."""
     if split.seed in {SPLITS[s].seed for s in TEST_SPLITS}:
         guard.refuse(f"generate the {system} test trajectories (seed {split.seed})")
     indices = list(split.indices if indices is None else indices)
@@ -94,12 +95,14 @@ def trajectories(
                 results = pool.map(_generate, tasks, chunksize=4)
                 for i, traj in zip(missing, results, strict=True):
                     found[i] = traj
-                    _save(_path(system, split, i), traj)
+                    if use_cache:
+                        _save(_path(system, split, i), traj)
                     bar.update()
         else:
             for i, task in zip(missing, tasks, strict=True):
                 found[i] = _generate(task)
-                _save(_path(system, split, i), found[i])
+                if use_cache:
+                    _save(_path(system, split, i), found[i])
                 bar.update()
         bar.close()
     return [found[i] for i in indices]

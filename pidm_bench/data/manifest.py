@@ -45,7 +45,7 @@ def stamp_hashes(manifest: dict) -> dict:
     return manifest
 
 
-def _system_problems(name: str, entry: Any) -> list[str]:
+def _system_problems(name: str, entry: Any, private: bool = False) -> list[str]:
     from pidm_bench.data.splits import SPLITS, TEST_SPLITS, TRAINING_SPLITS
     from pidm_bench.systems import get_system
 
@@ -78,7 +78,11 @@ def _system_problems(name: str, entry: Any) -> list[str]:
         s = entry["splits"].get(split)
         if not isinstance(s, dict) or not {"seed", "size", "hash"} <= set(s):
             problems.append(f"splits.{split} of {name} needs seed, size and hash")
-        elif (s["seed"], s["size"]) != (SPLITS[split].seed, SPLITS[split].size):
+        # a private test set (``pidm_bench.data.private``) keeps its key-derived seeds out of it
+        elif (s["seed"], s["size"]) != (
+            None if private and split in TEST_SPLITS else SPLITS[split].seed,
+            SPLITS[split].size,
+        ):
             got = f"{s['seed']}/{s['size']}"
             problems.append(f"splits.{split} of {name} has seed/size {got}, not the suite's")
         elif split in TRAINING_SPLITS and len(s.get("trajectory_hashes", [])) != s["size"]:
@@ -100,7 +104,7 @@ def manifest_problems(manifest: Any, systems: tuple[str, ...] | None = None) -> 
         if name not in manifest["systems"]:
             problems.append(f"it has no entry for {name}")
         else:
-            problems += _system_problems(name, manifest["systems"][name])
+            problems += _system_problems(name, manifest["systems"][name], private="private" in manifest)
     return problems
 
 

@@ -10,16 +10,23 @@ import numpy as np
 from pidm_bench.data.generate import GeneratorSettings, Trajectory
 from pidm_bench.data.normalisation import Normalisation
 from pidm_bench.data.protocols import Protocol
-from pidm_bench.data.splits import SPLITS
+from pidm_bench.data.splits import SPLITS, SplitSpec
 from pidm_bench.data.store import TestSet
 from pidm_bench.systems import get_system
 
 
 def make_test_set(
-    system_name: str, split: str, trajs: list[Trajectory], normalisation: Normalisation, protocol: Protocol
+    system_name: str,
+    split: str,
+    trajs: list[Trajectory],
+    normalisation: Normalisation,
+    protocol: Protocol,
+    *,
+    spec: SplitSpec | None = None,
 ) -> TestSet:
-    """Draw and freeze the observations of each test trajectory under ``protocol``."""
-    spec = SPLITS[split]
+    """Draw and freeze the observations of each test trajectory under ``protocol``, from the
+    seeds of ``spec`` (default: the suite's ``split``; a private test set passes its own)."""
+    spec = spec or SPLITS[split]
     system = get_system(system_name)
     states = np.stack([t.states for t in trajs])
     params = np.stack([t.params for t in trajs])

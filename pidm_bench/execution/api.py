@@ -30,11 +30,12 @@ from pidm_bench.core.errors import BenchError, UnknownNameError
 from pidm_bench.core.interface import DEFAULT_PROFILE, PROFILES, Method
 from pidm_bench.core.kinds import IN_PROCESS, ISOLATIONS, PROCESS, SANDBOX, Isolation
 from pidm_bench.data.paths import cache_dir, datasets_dir
+from pidm_bench.data.private import private_results_dir
 from pidm_bench.data.protocols import DEFAULT_PROTOCOL, get_protocol
 from pidm_bench.data.splits import TEST_SPLITS
 from pidm_bench.execution.runner import run_all
 from pidm_bench.execution.spec import DEFAULT_RETRIES, RunSpec
-from pidm_bench.store.results import DEFAULT_RESULTS, latest, load_records, records_frame
+from pidm_bench.store.results import DEFAULT_RESULTS, latest, load_records, records_frame, results_file
 from pidm_bench.systems import SYSTEM_NAMES
 
 MethodLike = str | type[Method] | Method
@@ -158,7 +159,8 @@ def run_spec(
     for value, what in ((batch_size, "batch_size"), (retries + 1, "retries + 1")):
         if value is not None and value < 1:
             raise BenchError(f"{what} must be at least 1")
-    return RunSpec(
+    results_dir = private_results_dir(Path(results_dir))  # a private test set's records never mix
+    spec = RunSpec(
         method=target,
         systems=_names(systems, SYSTEM_NAMES, "system"),
         splits=_names(splits, TEST_SPLITS, "split"),
@@ -181,6 +183,28 @@ def run_spec(
         datasets_path=str(datasets_dir().resolve()),
         cache_path=str(cache_dir().resolve()),
     )
+    _check_results_files(spec)
+    return spec
+
+
+def _check_results_files(spec: RunSpec) -> None:
+    """Every results file ``spec`` appends to can be written: a one-line error now, not a
+    traceback once the method has run (a folder where the file should be, a read-only file
+    or method folder)."""
+    for system in spec.systems:
+        for split in spec.splits:
+            path = results_file(spec.results_dir, spec.profile, spec.name, system, split, spec.protocol)
+            writable_dir(path.parent, "--results")
+            if not path.exists():
+                continue
+            try:
+                with open(path, "a", encoding="utf-8"):  # opened, not written: the file is unchanged
+                    pass
+            except OSError as exc:
+                raise BenchError(
+                    f"--results: {path} cannot be written ({exc.strerror or exc}); "
+                    "fix or remove it, or choose another --results folder"
+                ) from None
 
 
 def results_of(spec: RunSpec) -> pd.DataFrame:

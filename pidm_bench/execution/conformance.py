@@ -55,7 +55,8 @@ def check_plugin(
         _check(host, name, system, profile, timeout_s, problems, notes)
     finally:
         host.close()
-    hits = (getattr(host, "facts", {}) or {}).get("guard_hits") or []
+    # as the harness received them from the worker's tripwire, not as the plugin reports them
+    hits = getattr(host, "guard_hits", [])
     if hits:
         problems.append(
             f"tried to reach held-out data ({hits[0]}); a method may use only its batch and fit(data)"

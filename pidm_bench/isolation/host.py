@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import functools
 import importlib.util
 import os
 import shutil
@@ -36,7 +37,7 @@ from pidm_bench.data.manifest import manifest_path
 from pidm_bench.data.paths import CACHE_ENV, DATASETS_ENV, cache_dir, datasets_dir
 from pidm_bench.data.splits import SPLITS, TEST_SPLITS
 from pidm_bench.isolation import sandbox
-from pidm_bench.isolation.lifetime import die_with_parent
+from pidm_bench.isolation.lifetime import kill_descendants, kill_tree, make_undumpable, worker_preexec
 from pidm_bench.isolation.session import (
     LoadRequest,
     MethodDescription,
@@ -104,21 +105,19 @@ def _import_paths() -> list[str]:
     return list(seen)
 
 
-def _paths_in_tmp() -> list[Path]:
-    """What the worker needs from inside /tmp, which the sandbox's private /tmp would hide,
-    so it is bound back, read-only: the import folders (a plugin installed there), the
-    interpreter's environment (a venv there: its ``bin/python`` and ``pyvenv.cfg``), the
-    package's own folders (an editable checkout there maps ``pidm_bench.methods`` to its
-    ``methods/``, outside every import folder) and the working directory."""
-    tmp = Path("/tmp").resolve()
+def _worker_reads() -> list[Path]:
+    """What the sandboxed worker reads, bound read-only on its allow-list: the interpreter's
+    environment and installation (a venv's ``bin/python`` and ``pyvenv.cfg``, the standard
+    library), its import folders (a plugin installed there) and the package's own folders
+    (an editable checkout maps ``pidm_bench.methods`` to its ``methods/``, outside every
+    import folder). Wherever they are, /tmp included."""
     package_folders = [
         folder
         for name in ("pidm_bench", "pidm_bench.methods")
         for folder in (importlib.util.find_spec(name).submodule_search_locations or [])
     ]
-    candidates = [*_import_paths(), sys.prefix, *package_folders, os.getcwd()]
-    inside = {Path(c).resolve(): None for c in candidates}
-    return [p for p in inside if tmp in p.parents]
+    candidates = [sys.prefix, sys.base_prefix, *_import_paths(), *package_folders]
+    return list({Path(c).resolve(): None for c in candidates})
 
 
 def _death_cause(returncode: int | None) -> str:
@@ -151,6 +150,11 @@ class WorkerHost:
         self.restarts = -1
         self._tail: collections.deque[str] = collections.deque(maxlen=8)
         self.facts: dict[str, Any] = {}
+        # every held-out path the method reached for, as its worker's tripwire reported it to
+        # this process (what the method does to its own process cannot take one back)
+        self.guard_hits: list[str] = []
+        self._hits_fd: int | None = None
+        self._hits_partial = b""
 
     # lifecycle
 
@@ -161,15 +165,19 @@ class WorkerHost:
         for path in self.hidden:  # made now, so the sandbox can cover them
             if path.suffix == "" and not path.exists() and cache_dir() in path.parents:
                 path.mkdir(parents=True, exist_ok=True)
+        make_undumpable()  # before the first worker exists: none can read this process
         argv = [sys.executable, "-m", "pidm_bench.isolation.worker"]
         if self.isolation == SANDBOX:
             argv = sandbox.wrap(
                 argv,
                 hidden=self.hidden,
                 writable=[cache_dir()],
-                readable=[self.private, *_paths_in_tmp()],
+                readable=[self.private, *_worker_reads()],
                 gpu=self.request.device.startswith("cuda"),
             )
+        hits_read, hits_write = os.pipe()
+        os.set_blocking(hits_read, False)
+        os.set_blocking(hits_write, False)  # a worker never waits on its reports
         env = {
             **os.environ,
             # the worker imports what the harness can import (a method class from a test
@@ -178,18 +186,27 @@ class WorkerHost:
             DATASETS_ENV: str(self.private),
             CACHE_ENV: str(cache_dir()),
             guard.GUARDED_ENV: os.pathsep.join(map(str, self.hidden)),
+            guard.HITS_FD_ENV: str(hits_write),
             "GLIBC_TUNABLES": os.environ.get("GLIBC_TUNABLES", WORKER_MALLOC_TUNABLES),
         }
-        self.proc = subprocess.Popen(
-            argv,
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            env=env,
-            bufsize=0,
-            preexec_fn=die_with_parent,
-            start_new_session=True,  # its own process group: a kill takes its children too
-        )
+        try:
+            self.proc = subprocess.Popen(
+                argv,
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                env=env,
+                bufsize=0,
+                pass_fds=(hits_write,),
+                preexec_fn=functools.partial(worker_preexec, drop_capabilities=self.isolation == PROCESS),
+                start_new_session=True,  # its own session and group: what it starts is found by them
+            )
+        except BaseException:
+            os.close(hits_read)
+            raise
+        finally:
+            os.close(hits_write)
+        self._hits_fd = hits_read
         threading.Thread(target=self._forward_stderr, args=(self.proc,), daemon=True).start()
         self.channel = Channel(self.proc.stdout.fileno(), self.proc.stdin.fileno())
 
@@ -205,12 +222,24 @@ class WorkerHost:
             sys.stderr.write(text)  # a quiet run's workers print no bars, only warnings
             sys.stderr.flush()
 
+    def _take_hits(self) -> list[str]:
+        """The tripwire's reports that arrived since the last look."""
+        if self._hits_fd is None:
+            return []
+        data = self._hits_partial
+        with contextlib.suppress(BlockingIOError, OSError):
+            while chunk := os.read(self._hits_fd, 65536):
+                data += chunk
+        *lines, self._hits_partial = data.split(b"\n")
+        new = [line.decode(errors="replace") for line in lines if line]
+        self.guard_hits += new
+        return new
+
     def _kill(self) -> int | None:
         if self.proc is None:
             return None
         proc, self.proc = self.proc, None
-        with contextlib.suppress(ProcessLookupError, PermissionError):
-            os.killpg(proc.pid, signal.SIGKILL)
+        kill_tree(proc.pid)  # the worker, and every process it started, setsid or not
         try:
             code = proc.wait(timeout=10)
         except subprocess.TimeoutExpired:
@@ -220,6 +249,10 @@ class WorkerHost:
         for stream in (proc.stdin, proc.stdout):
             if stream is not None:
                 stream.close()
+        self._take_hits()
+        if self._hits_fd is not None:
+            os.close(self._hits_fd)
+            self._hits_fd, self._hits_partial = None, b""
         return code
 
     def _call(self, what: str, header: dict, arrays: dict | None = None, timeout_s: float | None = None):
@@ -246,7 +279,14 @@ class WorkerHost:
         except ProtocolError as exc:
             self._kill()
             raise MethodFailure(f"the method's worker sent a malformed answer to {what}: {exc}") from None
-        self.facts = {k: reply.get(k) for k in ("guard_hits", "torch_loaded", "peak_memory_mb") if k in reply}
+        self.facts = {k: reply.get(k) for k in ("torch_loaded", "peak_memory_mb") if k in reply}
+        hits = self._take_hits()
+        self.facts["guard_hits"] = sorted(set(self.guard_hits))
+        if hits:  # failed whatever the method answered: it may have caught the refusal
+            raise MethodFailure(
+                f"the method tried to read held-out data during {what} ({hits[0]}); methods may not "
+                "read held-out data: a method sees only what reconstruct(batch) and fit(data) hand it"
+            )
         if not reply.get("ok"):
             message = str(reply.get("error", "no reason given"))
             if reply.get("kind") == "config":  # the user's to fix: the run stops with one line
@@ -287,6 +327,9 @@ class WorkerHost:
 
     def close(self) -> None:
         if self.proc is not None and self.channel is not None:
+            # what the worker started dies first: once the worker exits, its orphans are
+            # no longer its own to find
+            kill_descendants(self.proc.pid)
             try:
                 self.channel.send({"op": "exit"})
                 self.proc.wait(timeout=10)

@@ -35,9 +35,8 @@ def error_text(exc: BaseException) -> str:
 class Server:
     """The requests a worker answers: load, fit, reconstruct, reload, exit."""
 
-    def __init__(self, hits: list[str]) -> None:
+    def __init__(self) -> None:
         self.session: Any = None
-        self.hits = hits
 
     def handle(self, header: dict[str, Any], arrays: dict) -> tuple[dict[str, Any], dict]:
         from pidm_bench.core.errors import ConfigError, UnknownNameError
@@ -70,7 +69,6 @@ class Server:
 
     def _facts(self) -> dict[str, Any]:
         return {
-            "guard_hits": sorted(set(self.hits)),
             "torch_loaded": "torch" in sys.modules,
             # the worker holds one method: its peak resident memory is the method's (MB)
             "peak_memory_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
@@ -82,9 +80,9 @@ def main() -> None:
     os.dup2(os.open(os.devnull, os.O_RDONLY), 0)
     os.dup2(2, 1)  # what a method prints cannot corrupt the protocol
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    hits = guard.install(guard.guarded_from_env())
+    guard.install(guard.guarded_from_env())  # its hits reach the harness on their own pipe
     channel = Channel(protocol_in, protocol_out)
-    server = Server(hits)
+    server = Server()
     while True:
         try:
             header, arrays = channel.recv()

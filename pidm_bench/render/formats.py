@@ -35,6 +35,10 @@ SUBFOLDERS = ("tables", "systems", "methods")
 # What the site's index shows beyond its links (written by pidm_bench.render.site).
 SITE_DATA = "site.json"
 _NUMBER = re.compile(r"^[\s\[(]*(?:p\s*)?[<≤=~]?\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)")
+# What turns a cell's text into Markdown rather than text: a cell separator, emphasis,
+# code, strikethrough, an entity, an HTML tag or a link. "p<0.001", a footnote "[a]" and the
+# underscore inside "rabinovich_fabrikant" are text already, and are left as they are.
+_MARKDOWN = re.compile(r"[\\|*`~&]|<(?=[A-Za-z/!?])|(?<![0-9A-Za-z])_|_(?![0-9A-Za-z])|\](?=[(\[:])")
 _TITLE = re.compile(r"<title>(.*?)(?: · pidm-bench)?</title>", re.S)
 # Groups of the index's list of pages: the site's folders, then the top-level reports in order.
 _GROUPS = {"": "Reports", "systems": "Systems", "methods": "Methods", "tables": "The paper's tables"}
@@ -56,6 +60,19 @@ def mean_std(mean: float, std: float, digits: int = 4) -> str:
     if std is None or (isinstance(std, float) and math.isnan(std)):
         return fmt(mean, digits)
     return f"{mean:.{digits}f} ± {std:.{digits}f}"
+
+
+def markdown_table(rows: list[list[Any]], headers: list[str]) -> str:
+    """A GitHub-flavoured Markdown table whose cells read as the text they hold: a name
+    such as ``a|b``, ``*x*`` or ``<b>`` is escaped, not a column break, emphasis or a tag."""
+
+    def cell(value: Any) -> Any:
+        if not isinstance(value, str):
+            return value
+        return _MARKDOWN.sub(lambda m: "\\" + m.group(0), " ".join(value.splitlines()))
+
+    cells = [[cell(value) for value in row] for row in rows]
+    return tabulate(cells, headers=[cell(h) for h in headers], tablefmt="github")
 
 
 def cell_number(text: str) -> float | None:
@@ -173,7 +190,7 @@ def write_document(
             tex.append(escape(s.intro) + "\n")
         if s.figure:
             md.append(f"![{s.title}]({s.figure})\n")
-        md.append(tabulate(s.rows, headers=s.headers, tablefmt="github") + "\n")
+        md.append(markdown_table(s.rows, s.headers) + "\n")
         if s.notes:
             md.append("\n".join(f"- {n}" for n in s.notes) + "\n")
         tex.append(latex_table(f"{stem}-{s.key}", s.title, s.headers, s.rows, s.notes))
@@ -205,7 +222,7 @@ def write_table(
     itself) ``stem``.html under ``out_dir``; returns their paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
     notes = notes or []
-    md = f"# {title}\n\n" + tabulate(rows, headers=headers, tablefmt="github") + "\n"
+    md = f"# {title}\n\n" + markdown_table(rows, headers) + "\n"
     if notes:
         md += "\n" + "\n".join(f"- {n}" for n in notes) + "\n"
     tex = latex_table(stem, title, headers, rows, notes)

@@ -53,6 +53,7 @@ UNICODE_TO_LATEX = {
     "†": r"$\dagger$",
     "‡": r"$\ddagger$",
     "▽": r"$\bigtriangledown$",  # below the interpolation floor
+    "◇": r"$\diamond$",  # self-reported: merged from a bundle, not verified
     "✗": r"$\times$",
     "×": r"$\times$",
     "—": "---",

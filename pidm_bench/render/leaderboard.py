@@ -11,17 +11,32 @@ from pidm_bench.core.errors import BenchError
 from pidm_bench.data.splits import TEST_SPLITS
 from pidm_bench.render.formats import MISSING, fmt, mean_std
 from pidm_bench.science.statistics import significance_label
+from pidm_bench.store.record_schema import SELF_REPORTED
 from pidm_bench.store.results import Records, tree_clean
 from pidm_bench.systems import SYSTEM_NAMES
 
 ORACLE_MARK = " †"
 DIRTY_MARK = " ‡"
 FLOOR_MARK = " ▽"
+SELF_REPORTED_MARK = " ◇"
 CONDITIONS = [(s, split) for s in SYSTEM_NAMES for split in TEST_SPLITS]
 
 
-def _method_label(name: str, oracle: bool, dirty: bool = False) -> str:
-    return name + (ORACLE_MARK if oracle else "") + (DIRTY_MARK if dirty else "")
+def _method_label(name: str, oracle: bool, dirty: bool = False, self_reported: bool = False) -> str:
+    return (
+        name
+        + (ORACLE_MARK if oracle else "")
+        + (DIRTY_MARK if dirty else "")
+        + (SELF_REPORTED_MARK if self_reported else "")
+    )
+
+
+def _self_reported(stats: pd.DataFrame) -> pd.Series:
+    """Whether each row holds self-reported records (the column exists only where a merged
+    submission was read)."""
+    if "self_reported" not in stats:
+        return pd.Series(False, index=stats.index)
+    return stats["self_reported"].fillna(0) > 0
 
 
 def _marks(diverged: int, failed: int, below_floor: float = 0.0) -> str:
@@ -45,6 +60,7 @@ def summary_rows(stats: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
         *[f"{s} {split}" for s, split in present],
     ]
     rows = []
+    stats = stats.assign(is_self_reported=_self_reported(stats))
     for method, g in stats.groupby("method"):
         cells = {
             (r.system, r.split): mean_std(r.rmse_mean, r.rmse_std, 3)
@@ -56,7 +72,9 @@ def summary_rows(stats: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
             (
                 float(g["rank"].mean()),
                 [
-                    _method_label(method, bool(g.oracle.any()), bool(g.dirty.sum())),
+                    _method_label(
+                        method, bool(g.oracle.any()), bool(g.dirty.sum()), bool(g.is_self_reported.any())
+                    ),
                     fmt(float(g["rank"].mean()), 2),
                     "floor" if judged.empty else f"{int((judged == 0).sum())}/{len(judged)}",
                     f"{int(g.failed.sum())}/{int(g.n.sum())}",
@@ -86,7 +104,10 @@ def condition_rows(stats: pd.DataFrame, reference: str) -> tuple[list[str], list
     ]
     rows = []
     order = {c: i for i, c in enumerate(CONDITIONS)}
-    stats = stats.assign(_o=[order.get((s, sp), 99) for s, sp in zip(stats.system, stats.split, strict=True)])
+    stats = stats.assign(
+        _o=[order.get((s, sp), 99) for s, sp in zip(stats.system, stats.split, strict=True)],
+        is_self_reported=_self_reported(stats),
+    )
     mape_cols = [c for c in stats.columns if c.startswith("mape.")]
     for r in stats.sort_values(["_o", "rank"]).itertuples():
         mape = [stats.loc[r.Index, c] for c in mape_cols if not np.isnan(stats.loc[r.Index, c])]
@@ -94,7 +115,7 @@ def condition_rows(stats: pd.DataFrame, reference: str) -> tuple[list[str], list
             [
                 r.system,
                 r.split,
-                _method_label(r.method, r.oracle, bool(r.dirty)),
+                _method_label(r.method, r.oracle, bool(r.dirty), r.is_self_reported),
                 mean_std(r.rmse_mean, r.rmse_std) + _marks(0, 0, r.below_floor),
                 fmt(r.rmse_median),
                 f"[{fmt(r.rmse_ci_low, 3)}, {fmt(r.rmse_ci_high, 3)}]",
@@ -128,6 +149,18 @@ def dirty_note(records: list[dict], require_clean: bool = False) -> list[str]:
     ]
 
 
+def self_reported_note(records: list[dict]) -> list[str]:
+    """The line a page carries about records merged from a bundle no one has verified."""
+    merged = [r for r in records if r["provenance"].get("verification") == SELF_REPORTED]
+    if not merged:
+        return []
+    methods = sorted({r["method"] for r in merged})
+    return [
+        f"{SELF_REPORTED_MARK.strip()} self-reported: {len(merged)} records ({', '.join(methods)}) were "
+        "merged from a submitted bundle as its submitter scored them; nothing was rerun or rescored."
+    ]
+
+
 def leaderboard_notes(
     records: Records, results_dir: Path, profile: str, reference: str, require_clean: bool = False
 ) -> list[str]:
@@ -147,4 +180,5 @@ def leaderboard_notes(
         f"{len(records)} trial records read from {Path(results_dir) / profile}.",
         *records.notes(),
         *dirty_note(records, require_clean),
+        *self_reported_note(records),
     ]

@@ -154,6 +154,30 @@ def equivalence_from_summary(
     )
 
 
+def _mean_ratio(x: np.ndarray, y: np.ndarray, axis: int = -1) -> np.ndarray:
+    """The statistic both ratio CIs bootstrap (vectorised over resamples)."""
+    return np.mean(x, axis=axis) / np.mean(y, axis=axis)
+
+
+def _ratio_ci(
+    a: np.ndarray, b: np.ndarray, *, paired: bool, resamples: int, seed: int
+) -> tuple[float, float]:
+    """The 95% bootstrap CI of mean(a) / mean(b): BCa, percentile where BCa is undefined."""
+    for method in ("BCa", "percentile"):
+        ci = stats.bootstrap(
+            (a, b),
+            _mean_ratio,
+            paired=paired,
+            vectorized=True,
+            n_resamples=resamples,
+            method=method,
+            random_state=np.random.default_rng(seed),
+        ).confidence_interval
+        if np.isfinite(ci.low) and np.isfinite(ci.high):
+            return float(ci.low), float(ci.high)
+    return float("nan"), float("nan")
+
+
 def paired_ratio(
     a: np.ndarray, b: np.ndarray, resamples: int = 9999, seed: int = 0
 ) -> tuple[float, float, float]:
@@ -167,22 +191,23 @@ def paired_ratio(
     if len(a) < 2 or np.mean(b) <= 0:
         return nan, nan, nan
 
-    def ratio(x: np.ndarray, y: np.ndarray, axis: int = -1) -> np.ndarray:
-        return np.mean(x, axis=axis) / np.mean(y, axis=axis)
-
     point = float(np.mean(a) / np.mean(b))
     if np.ptp(a / np.where(b == 0, np.nan, b)) == 0:
         return point, point, point
-    for method in ("BCa", "percentile"):
-        ci = stats.bootstrap(
-            (a, b),
-            ratio,
-            paired=True,
-            vectorized=True,
-            n_resamples=resamples,
-            method=method,
-            random_state=np.random.default_rng(seed),
-        ).confidence_interval
-        if np.isfinite(ci.low) and np.isfinite(ci.high):
-            return point, float(ci.low), float(ci.high)
-    return point, nan, nan
+    return (point, *_ratio_ci(a, b, paired=True, resamples=resamples, seed=seed))
+
+
+def ratio_of_means(
+    a: np.ndarray, b: np.ndarray, resamples: int = 9999, seed: int = 0
+) -> tuple[float, float, float]:
+    """mean(a) / mean(b) of two independent samples (different trials, unpaired) and its 95%
+    bootstrap CI, each sample resampled on its own (BCa, percentile where BCa is undefined)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    a, b = a[np.isfinite(a)], b[np.isfinite(b)]
+    nan = float("nan")
+    if len(a) < 2 or len(b) < 2 or np.mean(b) <= 0:
+        return nan, nan, nan
+    point = float(np.mean(a) / np.mean(b))
+    if np.ptp(a) == 0 and np.ptp(b) == 0:
+        return point, point, point
+    return (point, *_ratio_ci(a, b, paired=False, resamples=resamples, seed=seed))

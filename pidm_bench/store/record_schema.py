@@ -11,7 +11,7 @@ every field; ``TrialRecord.model_json_schema()`` is the machine-readable form.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
@@ -21,6 +21,10 @@ SCHEMA_VERSION = 2
 # what every scored trial carries; a record of an ok or diverged trial without them
 # cannot enter a mean
 SCORED_METRICS = ("rmse", "rmse_paper")
+# how a merged submission's records were checked (``provenance.verification``); the
+# suite's own runs carry no mark
+SELF_REPORTED = "self-reported"
+Verification = Literal["self-reported", "verified"]
 
 
 class Provenance(BaseModel):
@@ -32,6 +36,9 @@ class Provenance(BaseModel):
     dataset_sha256: str
     suite_version: str | None = None
     git_commit: str | None = None
+    # set by ``pidm-bench merge`` on every record of a submitted bundle
+    verification: Verification | None = None
+    bundle_sha256: str | None = Field(None, pattern=r"^[0-9a-f]{64}$")
 
 
 class TrialRecord(BaseModel):

@@ -223,13 +223,19 @@ def dedupe(records: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], int]:
 
 
 def load_records(
-    results_dir: Path = DEFAULT_RESULTS, profile: str | None = None, protocol: str | None = DEFAULT_PROTOCOL
+    results_dir: Path = DEFAULT_RESULTS,
+    profile: str | None = None,
+    protocol: str | None = DEFAULT_PROTOCOL,
+    *,
+    datasets: Path | None = None,
 ) -> Records:
     """Every valid record under ``results_dir`` (one profile, or all) of ``protocol`` (the
     paper's by default, so a sweep's records never enter the leaderboard; None: every
     protocol) made on the frozen test files. What is left out (invalid lines, duplicates,
     records of the default protocol whose test file's sha256 is not the manifest's) is
-    warned about and counted on the returned ``Records``."""
+    warned about and counted on the returned ``Records``. ``datasets``: the folder whose
+    manifest names the test files (default the datasets in use; a private set's, to read its
+    records beside the public ones)."""
     root = Path(results_dir)
     pattern = f"{profile}/*/*.jsonl" if profile else "*/*/*.jsonl"
     records: list[dict] = []
@@ -246,7 +252,7 @@ def load_records(
             DuplicateRecordWarning,
             stacklevel=2,
         )
-    frozen = _frozen_hashes()
+    frozen = _frozen_hashes(datasets)
     current = [r for r in records if _on_frozen_data(r, frozen)]
     stale = len(records) - len(current)
     if stale:
@@ -260,13 +266,13 @@ def load_records(
     return Records(current, invalid, duplicates, stale)
 
 
-def _frozen_hashes() -> dict[tuple[str, str, str], str]:
+def _frozen_hashes(datasets: Path | None = None) -> dict[tuple[str, str, str], str]:
     """(system, split, protocol) -> sha256 of each frozen test file in the manifest."""
     from pidm_bench.data.manifest import load_manifest
 
     return {
         (system, split, f["protocol"]): f["sha256"]
-        for system, entry in load_manifest()["systems"].items()
+        for system, entry in load_manifest(datasets)["systems"].items()
         for split, f in entry["files"].items()
     }
 
@@ -315,6 +321,8 @@ def records_frame(records: list[dict]) -> pd.DataFrame:
                 row[f"m.{group}.{k}"] = v
         row.update({f"t.{k}": v for k, v in (r.get("timing") or {}).items()})
         row["tree_clean"] = tree_clean(r)
+        if (r.get("provenance") or {}).get("verification"):  # a merged submission's (column only then)
+            row["verification"] = r["provenance"]["verification"]
         rows.append(row)
     return pd.DataFrame(rows)
 

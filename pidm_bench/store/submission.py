@@ -4,18 +4,31 @@ leaderboard's results.
 
 A bundle is gzipped JSON lines: a header (bundle version, method, profile, suite version,
 the sha256 of the frozen test files it was scored on, when it was made), then every record.
+A bundle is never believed. It is read within a budget (``MAX_BUNDLE_BYTES`` compressed and
+decompressed, ``MAX_BUNDLE_LINES`` lines, ``MAX_LINE_BYTES`` a line), so a gzip bomb is
+refused while it inflates.
 Merging refuses, with one line per problem, a bundle whose records do not validate against
-the record schema, were scored on other test files than this suite's frozen ones, do not
-cover every trial of every condition (5 systems x 2 splits x 30 trials, each with a final
-attempt), mix configurations within a condition, or would replace another source's method
-of the same name. Records already in the target are not written twice.
+the record schema; hold a name that is not a plain file name (path separators, ``..``,
+control characters); were scored on other test files than this suite's frozen ones; hold a
+negative or infinite score, or a non-finite one in an ok trial; name a system, split or
+trial outside the frozen set; hold more records than trials (an attempt twice, or a retry
+after a scored attempt); do not cover every trial of every condition (5 systems x 2 splits
+x 30 trials); mix configurations within a condition; or name a method that belongs to
+another source: a built-in (whose records are the suite's own runs), a plugin registered
+here by another distribution, or a method the target already holds from anything but this
+same bundle. Every merged record is marked in its provenance with the bundle's sha256 and
+how it was verified (``self-reported`` until ``pidm-bench verify`` exists). Records already
+in the target are not written twice.
 """
 
 from __future__ import annotations
 
 import gzip
 import json
+import math
 import time
+import unicodedata
+import zlib
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -23,14 +36,25 @@ from typing import Any
 from pidm_bench import __version__
 from pidm_bench.core.arrays import json_default
 from pidm_bench.core.errors import BenchError
+from pidm_bench.core.interface import PROFILES
+from pidm_bench.core.registry import registry
 from pidm_bench.data.manifest import load_manifest
-from pidm_bench.data.protocols import DEFAULT_PROTOCOL
+from pidm_bench.data.protocols import DEFAULT_PROTOCOL, get_protocol
 from pidm_bench.data.splits import SPLITS, TEST_SPLITS
-from pidm_bench.store.record_schema import validate_record
-from pidm_bench.store.results import ResultsFile, dedupe, load_records, results_file, scan_file, trial_key
+from pidm_bench.data.store import sha256_file
+from pidm_bench.store.record_schema import SELF_REPORTED, Verification, validate_record
+from pidm_bench.store.results import ResultsFile, dedupe, results_file, scan_file, trial_key
 from pidm_bench.systems import SYSTEM_NAMES
 
 BUNDLE_VERSION = 1
+# a genuine bundle of 300 records is about 0.5 MB decompressed and a record about 2 kB
+MAX_BUNDLE_BYTES = 64 << 20
+MAX_LINE_BYTES = 1 << 20
+MAX_BUNDLE_LINES = 100_000
+# the record fields that name a folder or file of the results store, or a page's label
+NAME_FIELDS = ("method", "base_method", "profile", "protocol", "system", "split")
+# metrics that are properties of the dynamics, not errors: they may be negative
+SIGNED_METRICS = ("mle_truth", "mle_reconstruction", "param_estimates")
 
 
 def _frozen() -> dict[str, str]:
@@ -71,23 +95,160 @@ def bundle(results_dir: Path, profile: str, method: str, out: Path) -> tuple[Pat
     return out, len(records)
 
 
-def read_bundle(path: Path) -> tuple[dict[str, Any], list[Any]]:
-    """The header and raw records of a bundle (not yet validated)."""
+def _bundle_lines(path: Path) -> list[Any]:
+    """The JSON lines of a bundle, decompressed a block at a time within the budget of bytes,
+    lines and bytes per line, so a gzip bomb is refused as it inflates, never inflated whole."""
+    size = path.stat().st_size
+    if size > MAX_BUNDLE_BYTES:
+        raise BenchError(
+            f"{path} is refused: {size} bytes, above the cap of {MAX_BUNDLE_BYTES}; bundle one method"
+        )
+    lines: list[Any] = []
+    total = count = 0
+    rest = b""
+    with gzip.open(path, "rb") as f:
+        while block := f.read(1 << 20):
+            total += len(block)
+            count += block.count(b"\n")
+            if total > MAX_BUNDLE_BYTES:
+                raise BenchError(f"{path} is refused: it decompresses to more than {MAX_BUNDLE_BYTES} bytes")
+            if count > MAX_BUNDLE_LINES:
+                raise BenchError(f"{path} is refused: it holds more than {MAX_BUNDLE_LINES} lines")
+            *complete, rest = (rest + block).split(b"\n")
+            for number, line in enumerate((*complete, rest), start=count - len(complete) + 1):
+                if len(line) > MAX_LINE_BYTES:
+                    raise BenchError(
+                        f"{path} is refused: line {number} is longer than {MAX_LINE_BYTES} bytes"
+                    )
+            lines += [json.loads(line) for line in complete if line.strip()]
+    if rest.strip():
+        lines.append(json.loads(rest))
+    return lines
+
+
+def read_bundle(path: Path) -> tuple[dict[str, Any], list[Any], str]:
+    """The header, raw records (not yet validated) and sha256 of a bundle."""
+    path = Path(path)
     try:
-        with gzip.open(path, "rt", encoding="utf-8") as f:
-            lines = [json.loads(line) for line in f if line.strip()]
-    except (OSError, EOFError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        lines = _bundle_lines(path)
+    except (OSError, EOFError, zlib.error, json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise BenchError(
             f"{path} is not a pidm-bench bundle ({exc}); make one with 'pidm-bench bundle'"
         ) from None
     if not lines or not isinstance(lines[0], dict) or lines[0].get("bundle_version") != BUNDLE_VERSION:
         raise BenchError(f"{path} has no bundle header of version {BUNDLE_VERSION}")
-    return lines[0], lines[1:]
+    return lines[0], lines[1:], sha256_file(path)
 
 
-def bundle_problems(header: dict[str, Any], raw: list[Any], target: Path) -> tuple[list[dict], list[str]]:
+def name_problem(value: Any) -> str | None:
+    """Why ``value`` cannot be a name that becomes a folder, a file or a label (None if it can)."""
+    if not isinstance(value, str) or not value.strip():
+        return f"{value!r} is not a name"
+    if "/" in value or "\\" in value or ".." in value or value.startswith("."):
+        return f"{value!r} holds a path separator or '..'"
+    if any(unicodedata.category(c).startswith("C") for c in value):
+        return f"{value!r} holds a control character"
+    return None
+
+
+def _header_problems(header: dict[str, Any]) -> list[str]:
+    problems = [
+        f"header {field}: {why}"
+        for field in ("method", "profile")
+        if (why := name_problem(header.get(field)))
+    ]
+    if not problems and header["profile"] not in PROFILES:
+        problems.append(f"header profile {header['profile']!r} is not one of {', '.join(PROFILES)}")
+    return problems
+
+
+def _condition_problem(record: dict[str, Any]) -> str | None:
+    """A valid record's first unsafe name, or its condition or trial outside the frozen set."""
+    for field in NAME_FIELDS:
+        if record.get(field) is not None and (why := name_problem(record[field])):
+            return f"{field}: {why}"
+    if record["system"] not in SYSTEM_NAMES or record["split"] not in TEST_SPLITS:
+        return f"{record['system']} {record['split']} is not a test condition of this suite"
+    try:
+        get_protocol(record["protocol"])
+    except BenchError as exc:
+        return str(exc)
+    size = SPLITS[record["split"]].size
+    if record["trial"] >= size:
+        return f"trial {record['trial']} is outside the frozen {record['split']} trials 0-{size - 1}"
+    return None
+
+
+def _numbers(metrics: dict[str, Any], prefix: str = "") -> list[tuple[str, float]]:
+    out = []
+    for key, value in metrics.items():
+        if isinstance(value, dict):
+            out += _numbers(value, f"{prefix}{key}.")
+        elif isinstance(value, (int, float)) and not isinstance(value, bool):
+            out.append((prefix + key, float(value)))
+    return out
+
+
+def score_problem(record: dict[str, Any]) -> str | None:
+    """The first score of ``record`` that no trial can have: an infinite or negative error, a
+    non-finite score of an ok trial, or a non-finite ``rmse_paper`` (what ranks a method)."""
+    for key, value in _numbers(record["metrics"]):
+        signed = key.split(".")[0] in SIGNED_METRICS
+        if math.isinf(value) or (math.isnan(value) and (record["status"] == "ok" or key == "rmse_paper")):
+            return f"metrics.{key} = {value} is not finite"
+        if value < 0 and not signed:
+            return f"metrics.{key} = {value} is negative"
+    return None
+
+
+def _attempt_problems(records: list[dict]) -> list[str]:
+    """More records than trials: an attempt recorded twice, or a retry after a scored attempt
+    (a trial is retried only after it failed)."""
+    attempts: dict[tuple, list[dict]] = defaultdict(list)
+    for r in records:
+        attempts[(r["config_hash"], r["system"], r["split"], r["protocol"], r["trial"])].append(r)
+    for (_, system, split, protocol, trial), tries in attempts.items():
+        numbers = sorted(r["attempt"] for r in tries)
+        where = f"{system} {split} {protocol} trial {trial}"
+        if numbers != list(range(1, len(numbers) + 1)):
+            return [f"{where}: attempts {numbers}, not 1 to {len(numbers)} once each; bundle one run"]
+        if any(r["status"] != "failed" for r in tries if r["attempt"] < len(numbers)):
+            return [f"{where}: {len(numbers)} attempts, a retry after a scored attempt; bundle one run"]
+    return []
+
+
+def _owner_problems(method: str, sources: set[Any], target: Path, profile: str, sha256: str) -> list[str]:
+    """Why ``method`` belongs to another source than this bundle: a built-in, a plugin
+    registered here by another distribution, or records in the target from anything but
+    this bundle."""
+    entry = registry().get(method)
+    if entry is not None and entry.target.startswith("pidm_bench."):
+        return [f"{method} is a built-in method, whose records are the suite's own runs; rename the method"]
+    if entry is not None and sources != {entry.distribution}:
+        return [
+            f"{method} is registered here by {entry.distribution}, this bundle is from "
+            f"{sorted(map(str, sources))}; rename the method"
+        ]
+    held = {
+        str((r["provenance"].get("bundle_sha256")) or "a run of this suite")
+        for path in sorted((Path(target) / profile / method).glob("*.jsonl"))
+        for r in scan_file(path).records
+    }
+    if held - {sha256}:
+        return [
+            f"the target already holds {method} from {', '.join(sorted(held - {sha256}))}; rename the "
+            f"method, or remove {Path(target) / profile / method} to replace it"
+        ]
+    return []
+
+
+def bundle_problems(
+    header: dict[str, Any], raw: list[Any], target: Path, sha256: str
+) -> tuple[list[dict], list[str]]:
     """The bundle's valid records and every reason to refuse it (one line each)."""
-    problems: list[str] = []
+    problems = _header_problems(header)
+    if problems:
+        return [], problems
     records: list[dict] = []
     for number, item in enumerate(raw, start=2):
         record, reason = validate_record(item)
@@ -95,10 +256,16 @@ def bundle_problems(header: dict[str, Any], raw: list[Any], target: Path) -> tup
             problems.append(f"line {number}: not a valid record ({reason})")
         elif record["method"] != header["method"] or record["profile"] != header["profile"]:
             problems.append(
-                f"line {number}: a record of {record['method']}/{record['profile']} in the bundle"
+                f"line {number}: a record of {record['method']!r}/{record['profile']!r} in a bundle of "
+                f"{header['method']}/{header['profile']}"
             )
+        elif reason := _condition_problem(record) or score_problem(record):
+            problems.append(f"line {number}: {reason}")
         else:
             records.append(record)
+    if problems:
+        return [], problems
+    problems += _attempt_problems(records)
     frozen = _frozen()
     final: dict[tuple, str] = {}
     configs: dict[tuple, set] = defaultdict(set)
@@ -132,24 +299,17 @@ def bundle_problems(header: dict[str, Any], raw: list[Any], target: Path) -> tup
                 f"{system} {split}: {len(hashes)} configurations in one condition; bundle one run"
             )
     sources = {r["provenance"].get("method_source") for r in records}
-    existing = {
-        r["provenance"].get("method_source")
-        for r in load_records(target, header["profile"])
-        if r["method"] == header["method"]
-    }
-    if existing and existing != sources:
-        problems.append(
-            f"the target already holds {header['method']} from {sorted(map(str, existing))}, this bundle "
-            f"is from {sorted(map(str, sources))}; rename the method"
-        )
+    problems += _owner_problems(header["method"], sources, target, header["profile"], sha256)
     return records, problems
 
 
-def merge(path: Path, target: Path) -> int:
-    """Validate the bundle ``path`` and append its records to the results folder ``target``;
-    returns the number of records written (those already there are skipped)."""
-    header, raw = read_bundle(path)
-    records, problems = bundle_problems(header, raw, target)
+def merge(path: Path, target: Path, *, verification: Verification = SELF_REPORTED) -> int:
+    """Validate the bundle ``path`` and append its records to the results folder ``target``,
+    each marked with the bundle's sha256 and ``verification``; returns the number of records
+    written (those already there are skipped). Nothing is written unless the whole bundle is
+    valid."""
+    header, raw, sha256 = read_bundle(path)
+    records, problems = bundle_problems(header, raw, target, sha256)
     if problems:
         raise BenchError(
             f"{path} is refused: {problems[0]}" + (f" (and {len(problems) - 1} more)" if problems[1:] else "")
@@ -157,6 +317,7 @@ def merge(path: Path, target: Path) -> int:
     written = 0
     by_file: dict[Path, list[dict]] = defaultdict(list)
     for r in records:
+        r["provenance"] = {**r["provenance"], "bundle_sha256": sha256, "verification": verification}
         by_file[
             results_file(target, r["profile"], r["method"], r["system"], r["split"], r["protocol"])
         ].append(r)

@@ -104,7 +104,11 @@ def boxplot(
     plt = pyplot()
     methods = list(scores)
     fig, ax = plt.subplots(figsize=(6.4, 1.1 + 0.34 * len(methods)), layout="constrained")
-    data = [v[np.isfinite(v) & (v > 0)] for v in scores.values()]
+    data = [v[np.isfinite(v) & (v >= 0)] for v in scores.values()]
+    positive = np.concatenate([d[d > 0] for d in data] or [np.empty(0)])
+    # a perfect trial (RMSE 0) has no place on a log axis, and a board of them left it with
+    # nothing to scale: then the axis is linear up to the smallest positive score
+    perfect = any((d == 0).any() for d in data)
     boxes = ax.boxplot(
         data,
         orientation="horizontal",
@@ -120,7 +124,10 @@ def boxplot(
         mean.set(marker="o", markerfacecolor="white", markeredgecolor="#111111", markersize=4)
     ax.set_yticks(range(1, len(methods) + 1), [labels[m] for m in methods])
     ax.invert_yaxis()
-    ax.set_xscale("log")
+    if perfect:
+        ax.set_xscale("symlog", linthresh=float(positive.min()) if positive.size else 1.0)
+    else:
+        ax.set_xscale("log")
     _plain_log(ax.xaxis)
     if floor is not None and np.isfinite(floor):
         ax.axvline(floor, color="#888888", linestyle="--", linewidth=1)
@@ -134,7 +141,8 @@ def boxplot(
             fontsize=7,
             color="#555555",
         )
-    ax.set_xlabel("RMSE per trial (physical units, log scale; a failed trial scores 999)")
+    scale = "symmetric log scale, linear near 0" if perfect else "log scale"
+    ax.set_xlabel(f"RMSE per trial (physical units, {scale}; a failed trial scores 999)")
     ax.set_ylabel("method, best rank at the top")
     ax.set_title(title)
     return _save(fig, path)

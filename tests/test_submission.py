@@ -1,0 +1,255 @@
+"""Submission bundles are verified, never believed: a genuine bundle merges once, marked
+self-reported; every forged one (built here from the genuine one) is refused with one line
+and leaves the target folder byte-identical."""
+
+from __future__ import annotations
+
+import copy
+import gzip
+import json
+import shutil
+import tracemalloc
+from pathlib import Path
+
+import pytest
+
+from pidm_bench.cli import main
+from pidm_bench.render.aggregate import condition_stats
+from pidm_bench.render.leaderboard import condition_rows, leaderboard_notes, summary_rows
+from pidm_bench.store import submission
+from pidm_bench.store.results import load_records
+
+# one worker runs this module: its costly fixtures are built once (pytest-xdist loadgroup)
+pytestmark = pytest.mark.xdist_group("submission")
+
+
+def _lines(bundle: Path) -> tuple[dict, list[dict]]:
+    with gzip.open(bundle, "rt") as f:
+        items = [json.loads(line) for line in f]
+    return items[0], items[1:]
+
+
+def _write(path: Path, header: dict, records: list[dict]) -> Path:
+    with gzip.open(path, "wt") as f:
+        f.write("".join(json.dumps(i) + "\n" for i in (header, *records)))
+    return path
+
+
+def _tree(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def _merge(bundle: Path, target: Path, *extra: str) -> int:
+    return main(["merge", str(bundle), "--results", str(target), *extra])
+
+
+def test_a_genuine_bundle_merges_once_marked_self_reported(genuine_bundle, tmp_path, capsys):
+    bundle, _ = genuine_bundle
+    target = tmp_path / "board"
+    assert _merge(bundle, target) == 2
+    assert "--self-reported" in capsys.readouterr().err and not (target / "smoke").exists()
+    assert _merge(bundle, target, "--dry-run") == 0
+    assert _merge(bundle, target, "--self-reported") == 0
+    records = load_records(target, "smoke")
+    assert len(records) == 300
+    assert {r["provenance"]["verification"] for r in records} == {"self-reported"}
+    assert {r["provenance"]["bundle_sha256"] for r in records} == {submission.sha256_file(bundle)}
+    capsys.readouterr()
+    assert _merge(bundle, target, "--self-reported") == 0
+    assert "0 records added" in capsys.readouterr().out and len(load_records(target, "smoke")) == 300
+
+    stats = condition_stats(records)
+    _, rows = summary_rows(stats)
+    assert rows[0][0].startswith("li-entry") and rows[0][0].endswith(" ◇")
+    assert all(row[2].endswith(" ◇") for row in condition_rows(stats, "li-entry")[1])
+    # every page carries the mark: Markdown, HTML and LaTeX
+    pages = tmp_path / "pages"
+    assert main(["leaderboard", "--results", str(target), "--profile", "smoke", "--out", str(pages)]) == 0
+    markdown = (pages / "leaderboard.md").read_text().splitlines()
+    assert any(line.startswith("| li-entry") and "◇ |" in line for line in markdown)
+    assert "◇" in (pages / "leaderboard.html").read_text()
+    assert r"$\diamond$" in (pages / "leaderboard.tex").read_text()
+    assert any(
+        n.startswith("◇ self-reported: 300 records (li-entry)")
+        for n in leaderboard_notes(records, target, "smoke", "li-entry")
+    )
+
+
+def test_official_records_carry_no_mark(genuine_bundle):
+    _, results = genuine_bundle
+    records = load_records(results, "smoke")
+    stats = condition_stats(records)
+    assert "self_reported" not in stats
+    label = summary_rows(stats)[1][0][0]
+    assert label.startswith("li-entry") and "◇" not in label
+    assert not any("self-reported" in n for n in leaderboard_notes(records, results, "smoke", "li-entry"))
+
+
+def test_a_tampered_or_partial_bundle_is_refused(genuine_bundle, tmp_path, capsys):
+    header, records = _lines(genuine_bundle[0])
+    tampered = copy.deepcopy(records)
+    tampered[5]["provenance"]["dataset_sha256"] = "0" * 64
+    assert _merge(_write(tmp_path / "bad.gz", header, tampered), tmp_path / "other", "--self-reported") == 2
+    err = capsys.readouterr().err
+    assert "not this suite's frozen one" in err and err.count("\n") == 1
+    assert (
+        _merge(_write(tmp_path / "part.gz", header, records[:-10]), tmp_path / "other", "--self-reported")
+        == 2
+    )
+    assert "10 of the 300 trials have no record" in capsys.readouterr().err
+    assert not (tmp_path / "other" / "smoke").exists()
+
+
+def _rename(header: dict, records: list[dict], name: str, *, in_header: bool = True) -> None:
+    if in_header:
+        header["method"] = name
+    for r in records:
+        r["method"] = name
+
+
+def _set(index: int, **changes):
+    def forge(header: dict, records: list[dict]) -> None:
+        for key, value in changes.items():
+            where = records[index]
+            *path, last = key.split("__")
+            for part in path:
+                where = where[part]
+            where[last] = value
+
+    return forge
+
+
+def _pad_trials(header: dict, records: list[dict]) -> None:
+    records += [{**r, "trial": r["trial"] + 30} for r in copy.deepcopy(records)]
+
+
+def _retry_after_ok(header: dict, records: list[dict]) -> None:
+    records.append({**copy.deepcopy(records[0]), "attempt": 2, "metrics": {"rmse": 0.0, "rmse_paper": 0.0}})
+
+
+FORGERIES = {
+    "absolute method": (lambda h, rs: _rename(h, rs, "/abs/path"), "path separator"),
+    "method with ..": (lambda h, rs: _rename(h, rs, "..x"), "path separator or '..'"),
+    "protocol with ../": (_set(4, protocol="../../../escape"), "path separator"),
+    "control character in a system": (_set(3, system="lorenz63\n"), "control character"),
+    "control character in a split": (_set(3, split="id\x1b[2J"), "control character"),
+    "control character in the method": (lambda h, rs: _rename(h, rs, "li\x00entry"), "control character"),
+    "a built-in's name": (lambda h, rs: _rename(h, rs, "pidm-dp"), "pidm-dp is a built-in method"),
+    "header says pidm-dp": (lambda h, rs: h.update(method="pidm-dp"), "a record of 'li-entry'/'smoke'"),
+    "records say pidm-dp": (_set(7, method="pidm-dp"), "a record of 'pidm-dp'/'smoke'"),
+    "negative rmse_paper": (_set(0, metrics__rmse_paper=-50.0), "metrics.rmse_paper = -50.0 is negative"),
+    "negative nrmse": (_set(0, metrics__nrmse=-1.0), "metrics.nrmse = -1.0 is negative"),
+    "infinite rmse": (_set(0, metrics__rmse=float("inf")), "metrics.rmse = inf is not finite"),
+    "NaN rmse_paper of a failed trial": (
+        _set(0, status="failed", metrics__rmse_paper=float("nan")),
+        "metrics.rmse_paper = nan is not finite",
+    ),
+    "trials 30-59": (_pad_trials, "trial 30 is outside the frozen id trials 0-29"),
+    "an attempt twice": (lambda h, rs: rs.append(copy.deepcopy(rs[0])), "attempts [1, 1]"),
+    "a retry after a scored attempt": (_retry_after_ok, "a retry after a scored attempt"),
+}
+
+
+@pytest.fixture
+def board(genuine_bundle, tmp_path):
+    """A leaderboard folder that already holds an official run of linear-interp."""
+    target = tmp_path / "board"
+    shutil.copytree(genuine_bundle[1] / "smoke" / "li-entry", target / "smoke" / "linear-interp")
+    for path in (target / "smoke" / "linear-interp").glob("*.jsonl"):
+        path.write_text(path.read_text().replace('"li-entry"', '"linear-interp"'))
+    return target
+
+
+@pytest.mark.parametrize("case", list(FORGERIES))
+def test_a_forged_bundle_is_refused_in_one_line_and_changes_nothing(
+    case, genuine_bundle, board, tmp_path, capsys
+):
+    forge, expected = FORGERIES[case]
+    header, records = _lines(genuine_bundle[0])
+    forge(header, records)
+    forged = _write(tmp_path / "forged.gz", header, records)
+    before = _tree(tmp_path)
+    capsys.readouterr()
+    assert _merge(forged, board, "--self-reported") == 2
+    err = capsys.readouterr().err
+    assert expected in err and err.count("\n") == 1, err
+    assert _tree(tmp_path) == before
+    assert _merge(forged, board, "--dry-run") == 1
+    assert expected in capsys.readouterr().out
+
+
+def test_a_bundle_cannot_change_another_sources_records(genuine_bundle, board, tmp_path, capsys):
+    header, records = _lines(genuine_bundle[0])
+    # the target holds li-entry from a run of this suite: no bundle adds to it
+    shutil.copytree(genuine_bundle[1] / "smoke" / "li-entry", board / "smoke" / "li-entry")
+    before = _tree(board)
+    assert _merge(genuine_bundle[0], board, "--self-reported") == 2
+    assert "already holds li-entry from a run of this suite" in capsys.readouterr().err
+    assert _tree(board) == before
+    # the target holds li-entry from one bundle: another bundle of the same name is refused
+    shutil.rmtree(board / "smoke" / "li-entry")
+    assert _merge(genuine_bundle[0], board, "--self-reported") == 0
+    before = _tree(board)
+    resubmitted = _write(tmp_path / "again.gz", {**header, "created": "later"}, records)
+    capsys.readouterr()
+    assert _merge(resubmitted, board, "--self-reported") == 2
+    err = capsys.readouterr().err
+    assert f"already holds li-entry from {submission.sha256_file(genuine_bundle[0])}" in err
+    assert err.count("\n") == 1 and _tree(board) == before
+
+
+def _bomb(path: Path, header: dict, block: bytes, blocks: int) -> Path:
+    with gzip.open(path, "wb", compresslevel=9) as f:
+        f.write((json.dumps(header) + "\n").encode())
+        for _ in range(blocks):
+            f.write(block)
+    assert path.stat().st_size < 1 << 20
+    return path
+
+
+@pytest.mark.parametrize(
+    ("block", "expected"),
+    [
+        ((b" " * 1023 + b"\n") * 1024, f"decompresses to more than {submission.MAX_BUNDLE_BYTES} bytes"),
+        (b"\n" * (1 << 20), f"holds more than {submission.MAX_BUNDLE_LINES} lines"),
+    ],
+    ids=["bytes", "lines"],
+)
+def test_a_gzip_bomb_is_refused_while_it_decompresses(block, expected, genuine_bundle, tmp_path, capsys):
+    # 128 MB of blank lines, under 1 MB compressed
+    bomb = _bomb(tmp_path / "bomb.gz", _lines(genuine_bundle[0])[0], block, 128)
+    tracemalloc.start()
+    try:
+        assert _merge(bomb, tmp_path / "board", "--dry-run") == 2
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    err = capsys.readouterr().err
+    assert expected in err and err.count("\n") == 1
+    assert peak < 16 << 20
+
+
+def test_a_long_line_or_a_large_file_is_refused(genuine_bundle, tmp_path, capsys, monkeypatch):
+    header, records = _lines(genuine_bundle[0])
+    records[3]["diagnostics"]["padding"] = "x" * submission.MAX_LINE_BYTES
+    long_line = _write(tmp_path / "long.gz", header, records)
+    assert _merge(long_line, tmp_path / "board", "--dry-run") == 2
+    err = capsys.readouterr().err
+    assert f"line 5 is longer than {submission.MAX_LINE_BYTES} bytes" in err and err.count("\n") == 1
+    monkeypatch.setattr(submission, "MAX_BUNDLE_BYTES", 1000)
+    assert _merge(genuine_bundle[0], tmp_path / "board", "--self-reported") == 2
+    assert "above the cap of 1000" in capsys.readouterr().err
+    assert not (tmp_path / "board" / "smoke").exists()
+
+
+def test_a_plugin_name_registered_here_by_another_distribution_is_refused(
+    genuine_bundle, tmp_path, capsys, monkeypatch
+):
+    from pidm_bench.core.registry import MethodEntry
+
+    taken = MethodEntry("li-entry", "other_pkg.methods:Other", "other-dist", "1.0", None)
+    monkeypatch.setattr(submission, "registry", lambda: {"li-entry": taken})
+    assert _merge(genuine_bundle[0], tmp_path / "board", "--self-reported") == 2
+    err = capsys.readouterr().err
+    assert "li-entry is registered here by other-dist, this bundle is from ['pidm-bench']" in err
+    assert err.count("\n") == 1 and not (tmp_path / "board" / "smoke").exists()
