@@ -125,7 +125,10 @@ def _leaderboard(results, out):
 
 
 def test_a_run_on_it_keeps_its_records_apart(private_set, results_dir, tmp_path, capsys, monkeypatch):
-    monkeypatch.delenv(DATASETS_ENV, raising=False)
+    # --datasets sets this process's $PIDM_BENCH_DATASETS, as a command's would: setenv records
+    # the variable's state before the test, so teardown restores it (a delenv of an unset
+    # variable records nothing, and the private folder would leak into later tests)
+    monkeypatch.setenv(DATASETS_ENV, "")
     run = ["run", "--method", "enkf", "--system", SYSTEM, "--trials", "2", "--profile", "smoke"]
     where = ["--results", str(results_dir), "--workers", "1", "--quiet"]
     assert main([*run, *where]) == 0
@@ -188,7 +191,7 @@ def test_a_missing_or_empty_key_is_one_line(tmp_path, capsys, content):
 
 
 def test_run_on_a_folder_without_a_manifest_is_one_line(tmp_path, capsys, monkeypatch):
-    monkeypatch.delenv(DATASETS_ENV, raising=False)
+    monkeypatch.setenv(DATASETS_ENV, "")  # restored at teardown whatever the command sets
     argv = [
         "run",
         "--method",
