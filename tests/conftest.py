@@ -100,14 +100,20 @@ def hold_last_args():
 def genuine_bundle(tmp_path_factory):
     """A genuine submission and the run it came from: every trial of every condition for
     linear-interp (smoke) under the name ``li-entry`` (a built-in's own name is never
-    merged), packed by ``pidm-bench bundle``. Returns ``(bundle, results folder)``."""
+    merged), its reconstructions saved (so it can be verified), packed by ``pidm-bench
+    bundle``. Returns ``(bundle, results folder)``."""
     import pidm_bench
     from pidm_bench.cli import main
 
     folder = tmp_path_factory.mktemp("submission")
     results = folder / "results"
     pidm_bench.evaluate(
-        "linear-interp", profile="smoke", results_dir=results, label="li-entry", progress=False
+        "linear-interp",
+        profile="smoke",
+        results_dir=results,
+        label="li-entry",
+        progress=False,
+        save_reconstructions=True,
     )
     bundle = folder / "li-entry.pidm-bundle.jsonl.gz"
     argv = ["bundle", "--method", "li-entry", "--profile", "smoke", "--results", str(results)]

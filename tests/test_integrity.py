@@ -626,13 +626,13 @@ def test_a_cut_model_cache_entry_is_named_and_refitted(results_dir):
     run(_spec(results_dir, "enkf", trials=1))
     cls = get_method("enkf")
     method = cls(get_system("lorenz63"), cls.configure("smoke", get_system("lorenz63")))
-    directory, _ = model_directory(method, "lorenz63")
+    directory, _ = model_directory(method, "lorenz63", owner="pidm-bench")
     info = directory / "fit_info.json"
     info.write_text(info.read_text()[:20])
-    with pytest.warns(ModelCacheWarning, match=str(info)):
-        from pidm_bench.store.model_cache import fit_or_load
+    with pytest.warns(ModelCacheWarning, match=str(directory)):
+        from pidm_bench.store.model_cache import fit_and_record
 
-        assert fit_or_load(method, "lorenz63", progress=False)["cached"] is False
+        assert fit_and_record(method, "lorenz63", owner="pidm-bench", progress=False)["cached"] is False
     assert json.loads(info.read_text())["model_key"]
 
 

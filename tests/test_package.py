@@ -119,14 +119,14 @@ def test_a_shipped_checkpoint_is_used_refused_when_it_does_not_match_and_ignored
     results_dir, tmp_path, monkeypatch
 ):
     from pidm_bench.core.registry import get_method
-    from pidm_bench.store.model_cache import fit_or_load, model_directory
+    from pidm_bench.store.model_cache import fit_and_record, model_directory
     from pidm_bench.systems import get_system
 
     system = get_system("rossler")
     cls = get_method("enkf")
     method = cls(system, cls.configure("smoke", system))
-    fit_or_load(method, "rossler", progress=False)
-    entry, key = model_directory(method, "rossler")
+    fit_and_record(method, "rossler", owner="pidm-bench", progress=False)
+    entry, key = model_directory(method, "rossler", owner="pidm-bench")
     root = tmp_path / "checkpoints"
     card = shipped.export(entry, "ensemble-climatology", "rossler", root)
     assert card["model_key"] == key and set(card["files"]) >= {"fit_info.json"}
@@ -140,29 +140,46 @@ def test_a_shipped_checkpoint_is_used_refused_when_it_does_not_match_and_ignored
     assert shipped.differing_files(retrained, "ensemble-climatology", "rossler", root) == [weights.name]
     monkeypatch.setattr(shipped, "SHIPPED", root)
     monkeypatch.setenv("PIDM_BENCH_CACHE", str(tmp_path / "fresh-cache"))  # a fresh machine
-    info = fit_or_load(cls(system, cls.configure("smoke", system)), "rossler", progress=False)
+    info = fit_and_record(
+        cls(system, cls.configure("smoke", system)), "rossler", owner="pidm-bench", progress=False
+    )
     assert info["cached"] is True and info["shipped_checkpoint"].endswith("rossler")
     other = cls(system, cls.configure("smoke", system, {"climatology_trajectories": 3}))
     with pytest.warns(shipped.CheckpointWarning, match="trained with another configuration"):
         shipped.restore(
-            "ensemble-climatology", "rossler", model_directory(other, "rossler")[1], tmp_path / "x"
+            "ensemble-climatology",
+            "rossler",
+            model_directory(other, "rossler", owner="pidm-bench")[1],
+            tmp_path / "x",
         )
     (root / "ensemble-climatology" / "rossler" / "fit_info.json").write_text("{}")
     with pytest.warns(shipped.CheckpointWarning, match="damaged"):
         assert not shipped.restore("ensemble-climatology", "rossler", key, tmp_path / "y")
     run_start = time.time()
-    retrained = fit_or_load(
-        cls(system, cls.configure("smoke", system)), "rossler", progress=False, refit_before=run_start
+    retrained = fit_and_record(
+        cls(system, cls.configure("smoke", system)),
+        "rossler",
+        owner="pidm-bench",
+        progress=False,
+        refit_before=run_start,
     )
     assert retrained["cached"] is False
     # a second variant of the same run (same network) loads what the first just trained
-    again = fit_or_load(
-        cls(system, cls.configure("smoke", system)), "rossler", progress=False, refit_before=run_start
+    again = fit_and_record(
+        cls(system, cls.configure("smoke", system)),
+        "rossler",
+        owner="pidm-bench",
+        progress=False,
+        refit_before=run_start,
     )
     assert again["cached"] is True and again["fitted_at"] == retrained["fitted_at"]
     # a later --retrain run trains anew
-    later = fit_or_load(
-        cls(system, cls.configure("smoke", system)), "rossler", progress=False, refit_before=time.time()
+    later = fit_and_record(
+        cls(system, cls.configure("smoke", system)),
+        "rossler",
+        owner="pidm-bench",
+        progress=False,
+        refit_before=time.time(),
     )
     assert later["cached"] is False and later["fitted_at"] > retrained["fitted_at"]
 

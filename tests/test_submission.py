@@ -1,10 +1,12 @@
 """Submission bundles are verified, never believed: a genuine bundle merges once, marked
-self-reported; every forged one (built here from the genuine one) is refused with one line
-and leaves the target folder byte-identical."""
+self-reported, or verified by a passing report of ``pidm-bench verify`` for its sha256; every
+forged one (built here from the genuine one) is refused with one line and leaves the target
+folder byte-identical, and one whose scores its reconstructions do not give is reported."""
 
 from __future__ import annotations
 
 import copy
+import functools
 import gzip
 import json
 import shutil
@@ -14,6 +16,7 @@ from pathlib import Path
 import pytest
 
 from pidm_bench.cli import main
+from pidm_bench.execution.verify import report_path
 from pidm_bench.render.aggregate import condition_stats
 from pidm_bench.render.leaderboard import condition_rows, leaderboard_notes, summary_rows
 from pidm_bench.store import submission
@@ -23,15 +26,31 @@ from pidm_bench.store.results import load_records
 pytestmark = pytest.mark.xdist_group("submission")
 
 
-def _lines(bundle: Path) -> tuple[dict, list[dict]]:
+def _items(bundle: Path) -> list[dict]:
+    return copy.deepcopy(_parsed(bundle))
+
+
+@functools.cache
+def _parsed(bundle: Path) -> list[dict]:
+    """A bundle's lines, read once (the genuine bundle is about 42 MB of JSON)."""
     with gzip.open(bundle, "rt") as f:
-        items = [json.loads(line) for line in f]
-    return items[0], items[1:]
+        return [json.loads(line) for line in f]
 
 
-def _write(path: Path, header: dict, records: list[dict]) -> Path:
+def _lines(bundle: Path) -> tuple[dict, list[dict]]:
+    """The header and records of a bundle (without its reconstruction lines)."""
+    items = _items(bundle)
+    return items[0], [i for i in items[1:] if submission.RECONSTRUCTION not in i]
+
+
+def _saved(bundle: Path) -> list[dict]:
+    """The reconstruction lines of a bundle."""
+    return [i for i in _items(bundle)[1:] if submission.RECONSTRUCTION in i]
+
+
+def _write(path: Path, header: dict, records: list[dict], saved: list[dict] = ()) -> Path:
     with gzip.open(path, "wt") as f:
-        f.write("".join(json.dumps(i) + "\n" for i in (header, *records)))
+        f.write("".join(json.dumps(i) + "\n" for i in (header, *records, *saved)))
     return path
 
 
@@ -253,3 +272,115 @@ def test_a_plugin_name_registered_here_by_another_distribution_is_refused(
     err = capsys.readouterr().err
     assert "li-entry is registered here by other-dist, this bundle is from ['pidm-bench']" in err
     assert err.count("\n") == 1 and not (tmp_path / "board" / "smoke").exists()
+
+
+@pytest.fixture(scope="module")
+def verified_bundle(genuine_bundle, tmp_path_factory):
+    """The genuine bundle in a folder of its own, verified there (its report beside it)."""
+    bundle = Path(shutil.copy(genuine_bundle[0], tmp_path_factory.mktemp("verified")))
+    assert main(["verify", str(bundle)]) == 0
+    return bundle, report_path(bundle)
+
+
+def _verify(bundle: Path, capsys) -> dict:
+    """Verify ``bundle`` (expected not to pass) and return its report."""
+    capsys.readouterr()
+    assert main(["verify", str(bundle)]) == 1
+    return json.loads(report_path(bundle).read_text())
+
+
+def test_an_honest_bundle_verifies_and_merges_as_verified(verified_bundle, tmp_path, capsys):
+    bundle, report_file = verified_bundle
+    report = json.loads(report_file.read_text())
+    assert report["passed"] is True and report["bundle_sha256"] == submission.sha256_file(bundle)
+    assert len(report["conditions"]) == 10
+    assert {c["status"] for c in report["conditions"].values()} == {"reproduced"}
+    assert sum(c["scored_trials"] for c in report["conditions"].values()) == 300
+    assert report["tolerance"] == {"relative": 1e-9, "metrics": ["rmse", "rmse_paper"], "status": "equal"}
+    assert any("not done here: rerunning trials in the sandbox" in n for n in report["notes"])
+    assert _merge(bundle, tmp_path / "found") == 0  # the report beside the bundle
+    assert _merge(bundle, tmp_path / "named", "--report", str(report_file)) == 0
+    for target in (tmp_path / "found", tmp_path / "named"):
+        records = load_records(target, "smoke")
+        assert len(records) == 300 and {r["provenance"]["verification"] for r in records} == {"verified"}
+        label = summary_rows(condition_stats(records))[1][0][0]
+        assert label.startswith("li-entry") and "◇" not in label
+
+
+def test_a_bundle_without_a_report_is_refused_unless_self_reported(genuine_bundle, tmp_path, capsys):
+    bundle = Path(shutil.copy(genuine_bundle[0], tmp_path))
+    assert _merge(bundle, tmp_path / "board") == 2
+    err = capsys.readouterr().err
+    assert f"run 'pidm-bench verify {bundle}'" in err and err.count("\n") == 1
+    assert not (tmp_path / "board").joinpath("smoke").exists()
+
+
+def _divide_metrics(records: list[dict], saved: list[dict]) -> None:
+    for r in records:
+        for name in ("rmse", "rmse_paper"):
+            r["metrics"][name] /= 100
+
+
+def _zero_reconstructions(records: list[dict], saved: list[dict]) -> None:
+    for line in saved:
+        states = line[submission.RECONSTRUCTION]["states"]
+        line[submission.RECONSTRUCTION]["states"] = [[0.0] * len(row) for row in states]
+
+
+@pytest.mark.parametrize("forge", [_divide_metrics, _zero_reconstructions], ids=["metrics / 100", "zeros"])
+def test_scores_its_reconstructions_do_not_give_differ_and_are_refused(
+    forge, genuine_bundle, tmp_path, capsys
+):
+    header, records = _lines(genuine_bundle[0])
+    saved = _saved(genuine_bundle[0])
+    honest = {(r["system"], r["split"], r["trial"]): r["metrics"]["rmse"] for r in records}
+    forge(records, saved)
+    forged = _write(tmp_path / "forged.gz", header, records, saved)
+    report = _verify(forged, capsys)
+    assert report["passed"] is False and report["bundle_sha256"] == submission.sha256_file(forged)
+    assert {c["status"] for c in report["conditions"].values()} == {"differs"}
+    first = report["conditions"]["lorenz63-id"]["first_difference"]
+    assert first["trial"] == 0 and first["field"] == "metrics.rmse"
+    submitted, recomputed = first["submitted"], first["recomputed"]
+    if forge is _divide_metrics:  # recomputed from the reconstructions, never taken from the metrics
+        assert recomputed == pytest.approx(honest[("lorenz63", "id", 0)], rel=1e-12)
+        assert submitted == pytest.approx(recomputed / 100, rel=1e-12)
+    else:
+        assert submitted == honest[("lorenz63", "id", 0)] and recomputed != submitted
+    capsys.readouterr()
+    assert _merge(forged, tmp_path / "board") == 2
+    err = capsys.readouterr().err
+    assert "is not a passing verification report" in err and err.count("\n") == 1
+    assert not (tmp_path / "board").joinpath("smoke").exists()
+
+
+def test_a_report_for_another_bundle_is_refused(verified_bundle, tmp_path, capsys):
+    honest, report_file = verified_bundle
+    header, records = _lines(honest)
+    other = _write(tmp_path / "other.gz", {**header, "created": "later"}, records, _saved(honest))
+    assert _merge(other, tmp_path / "board", "--report", str(report_file)) == 2
+    err = capsys.readouterr().err
+    assert "is the report of another bundle" in err and err.count("\n") == 1
+    shutil.copy(report_file, report_path(other))  # the honest report, beside the other bundle
+    assert _merge(other, tmp_path / "board") == 2
+    assert "is the report of another bundle" in capsys.readouterr().err
+    assert not (tmp_path / "board").joinpath("smoke").exists()
+
+
+def test_a_bundle_without_reconstructions_fails_verification_but_merges_self_reported(
+    genuine_bundle, tmp_path, capsys
+):
+    header, records = _lines(genuine_bundle[0])
+    bare = _write(tmp_path / "bare.gz", header, records)
+    report = _verify(bare, capsys)
+    assert {c["status"] for c in report["conditions"].values()} == {"failed"}
+    first = report["conditions"]["lorenz63-id"]["first_missing"]
+    assert first == {"trial": 0, "why": "no saved reconstruction in the bundle"}
+    assert report["conditions"]["lorenz63-id"]["missing_trials"] == 30
+    assert _merge(bare, tmp_path / "board") == 2
+    err = capsys.readouterr().err
+    assert "is not a passing verification report" in err and err.count("\n") == 1
+    assert _merge(bare, tmp_path / "board", "--self-reported") == 0
+    assert {r["provenance"]["verification"] for r in load_records(tmp_path / "board", "smoke")} == {
+        "self-reported"
+    }

@@ -42,6 +42,7 @@ SUBCOMMANDS = (
     render.add_tables,
     render.add_compare_paper,
     submission.add_bundle,
+    submission.add_verify,
     submission.add_merge,
     checkpoints.add_checkpoints,
     render.add_dynamics,

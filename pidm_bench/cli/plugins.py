@@ -13,23 +13,22 @@ from pidm_bench.execution.conformance import DEFAULT_TIMEOUT_S
 
 
 def add_list(sub: Any) -> None:
-    p = sub.add_parser("list", help="registered methods (method modules load torch lazily, so this does not)")
+    p = sub.add_parser("list", help="registered methods (each imported in a worker process, not in this one)")
     p.set_defaults(func=cmd_list)
 
 
 def cmd_list(args: argparse.Namespace) -> int:
-    from pidm_bench.core.registry import PluginError, registry
+    from pidm_bench.core.registry import registry
+    from pidm_bench.isolation.listing import method_capabilities
 
+    entries = registry()  # metadata only: no plugin's code runs in this process
+    capabilities = method_capabilities(list(entries))
     rows = []
-    for name, entry in registry().items():
-        try:
-            caps = ", ".join(entry.load().capabilities.labels()) or "-"
-        except PluginError as exc:
-            caps = f"does not import ({str(exc).split(': ', 1)[-1][:70]})"
+    for name, entry in entries.items():
         rows.append(
             {
                 "method": name,
-                "capabilities": caps,
+                "capabilities": capabilities[name][:90],
                 "source": entry.distribution,
                 "version": entry.version,
                 "target": entry.target,

@@ -1,5 +1,7 @@
-"""``pidm-bench bundle`` (a method's records and provenance packed into one file to submit)
-and ``pidm-bench merge`` (a bundle validated and added to a leaderboard's results)."""
+"""``pidm-bench bundle`` (a method's records, provenance and saved reconstructions packed
+into one file to submit), ``pidm-bench verify`` (a bundle's scores recomputed against the
+truth, into a report) and ``pidm-bench merge`` (a bundle validated and added to a
+leaderboard's results, as verified by a passing report or marked self-reported)."""
 
 from __future__ import annotations
 
@@ -25,10 +27,39 @@ def cmd_bundle(args: argparse.Namespace) -> int:
     from pidm_bench.store.submission import bundle
 
     out = Path(args.out or f"{args.method}-{args.profile}.pidm-bundle.jsonl.gz")
-    path, n = bundle(results_in(args), args.profile, args.method, out)
-    print(f"{path}: {n} records of {args.method} ({args.profile})")
-    print(f"check it with: pidm-bench merge {path} --dry-run")
+    path, n, saved = bundle(results_in(args), args.profile, args.method, out)
+    print(f"{path}: {n} records of {args.method} ({args.profile}), {saved} saved reconstructions")
+    if not saved:
+        print(
+            "without reconstructions it cannot be verified, only merged self-reported; rerun with "
+            "'pidm-bench run --save-reconstructions' to make it verifiable"
+        )
+    print(f"check it with: pidm-bench merge {path} --dry-run; verify it with: pidm-bench verify {path}")
     return 0
+
+
+def add_verify(sub: Any) -> None:
+    p = sub.add_parser(
+        "verify",
+        help="rescore a bundle's reconstructions against the truth; write its verification report",
+    )
+    p.add_argument("bundle")
+    add_out(p, default=None, help="folder of the report (default: beside the bundle)")
+    p.set_defaults(func=cmd_verify)
+
+
+def cmd_verify(args: argparse.Namespace) -> int:
+    from pidm_bench.execution.verify import verify
+
+    out = writable_dir(Path(args.out), "--out") if args.out else None
+    path, report = verify(Path(args.bundle), out=out)
+    for name, entry in report["conditions"].items():
+        detail = entry.get("first_missing") or entry.get("first_difference") or ""
+        print(f"{entry['status']:<10} {name} ({entry['scored_trials']} scored trials) {detail}".rstrip())
+    print(
+        f"{path}: {'passed' if report['passed'] else 'not passed'} (bundle sha256 {report['bundle_sha256']})"
+    )
+    return 0 if report["passed"] else 1
 
 
 def add_merge(sub: Any) -> None:
@@ -36,6 +67,11 @@ def add_merge(sub: Any) -> None:
     p.add_argument("bundle")
     add_results(p, default="leaderboard/results")
     p.add_argument("--dry-run", action="store_true", help="only validate")
+    p.add_argument(
+        "--report",
+        default=None,
+        help="the bundle's passing verification report (default: the one verify wrote beside it)",
+    )
     p.add_argument(
         "--self-reported",
         action="store_true",
@@ -45,22 +81,29 @@ def add_merge(sub: Any) -> None:
 
 
 def cmd_merge(args: argparse.Namespace) -> int:
-    from pidm_bench.store.record_schema import SELF_REPORTED
+    from pidm_bench.execution.verify import passing_report, report_path
+    from pidm_bench.store.record_schema import SELF_REPORTED, VERIFIED
     from pidm_bench.store.submission import bundle_problems, merge, read_bundle
 
     target = writable_dir(Path(args.results), "--results")
     if args.dry_run:
-        header, raw, sha256 = read_bundle(Path(args.bundle))
+        header, raw, _, sha256 = read_bundle(Path(args.bundle))
         _, problems = bundle_problems(header, raw, target, sha256)
         for line in problems:
             print(f"FAIL {line}")
         print(f"{args.bundle}: {'valid' if not problems else f'{len(problems)} problem(s)'}")
         return 1 if problems else 0
-    if not args.self_reported:
+    if args.self_reported:
+        written = merge(Path(args.bundle), target, verification=SELF_REPORTED)
+        print(f"{args.bundle}: valid; {written} records added to {target}, marked {SELF_REPORTED}")
+        return 0
+    report = Path(args.report) if args.report else report_path(Path(args.bundle))
+    if not args.report and not report.exists():
         raise BenchError(
-            f"{args.bundle} is not verified (pidm-bench verify is not there yet); merge it with "
-            "--self-reported to admit it marked self-reported"
+            f"{args.bundle} is not verified: no report at {report}; run 'pidm-bench verify {args.bundle}' "
+            "first, or merge it with --self-reported to admit it marked self-reported"
         )
-    written = merge(Path(args.bundle), target, verification=SELF_REPORTED)
-    print(f"{args.bundle}: valid; {written} records added to {target}, marked {SELF_REPORTED}")
+    verified = passing_report(report, read_bundle(Path(args.bundle)).sha256)
+    written = merge(Path(args.bundle), target, verification=VERIFIED, verified_sha256=verified)
+    print(f"{args.bundle}: valid; {written} records added to {target}, marked {VERIFIED} by {report}")
     return 0

@@ -3,6 +3,7 @@ trajectory, so a subset (the smoke profile's few) costs only what it uses."""
 
 from __future__ import annotations
 
+import errno
 import hashlib
 from collections import Counter
 from collections.abc import Sequence
@@ -50,17 +51,22 @@ def _load(path: Path) -> Trajectory | None:
 
 
 def _save(path: Path, traj: Trajectory) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp.npz")
-    np.savez(
-        tmp,
-        states=traj.states,
-        params=traj.params,
-        initial_state=traj.initial_state,
-        regime=np.asarray(traj.regime),
-        redraw_reasons=np.asarray(list(traj.redraws), dtype=str),
-        redraw_counts=np.asarray(list(traj.redraws.values()), dtype=np.int64),
-    )
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(
+            tmp,
+            states=traj.states,
+            params=traj.params,
+            initial_state=traj.initial_state,
+            regime=np.asarray(traj.regime),
+            redraw_reasons=np.asarray(list(traj.redraws), dtype=str),
+            redraw_counts=np.asarray(list(traj.redraws.values()), dtype=np.int64),
+        )
+    except OSError as exc:
+        if exc.errno != errno.EROFS:
+            raise
+        return  # a sandboxed worker reads the cache and may not add to it: kept in memory only
     tmp.replace(path)  # atomic, so an interrupted build never leaves half a file
 
 

@@ -83,6 +83,28 @@ def pending_trials(rf: ResultsFile, spec: RunSpec, chash: str, ts: TestSet, n: i
     return todo, exhausted
 
 
+def score_reconstruction(
+    ts: TestSet, i: int, *, x_hat: np.ndarray, p_hat: np.ndarray | None, diagnostics: dict[str, Any]
+) -> tuple[Status, dict[str, Any]]:
+    """Status and metrics of the reconstruction ``x_hat`` (and estimates ``p_hat``) of trial
+    ``i`` of ``ts`` against its truth: how a run scores a trial, and how ``pidm-bench verify``
+    rescores a submitted one. A method that reports ``diverged`` in its diagnostics diverged."""
+    dt = float(ts.times[1] - ts.times[0])
+    status, metrics = score_trial(
+        system=ts.system,
+        x_hat=x_hat,
+        x=ts.states[i],
+        mask=ts.mask[i],
+        dt=dt,
+        p_hat=p_hat,
+        p=ts.params[i],
+        scale=ts.normalisation.state_scale,
+        mle_truth=mle_truth(ts.system, ts.states[i], dt),
+        channels=ts.channels,
+    )
+    return (DIVERGED if diagnostics.get("diverged") else status), metrics
+
+
 def _hold(rf: ResultsFile, progress: bool) -> None:
     """Take ``rf``'s lock, saying so when another run holds it."""
     try:
@@ -111,11 +133,6 @@ class ConditionRun:
     ):
         self.spec, self.host, self.description, self.ts, self.rf = spec, host, description, ts, rf
         self.fit_info, self.chash, self.provenance, self.counts = fit_info, chash, provenance, counts
-        self.scale = ts.normalisation.state_scale
-
-    def mle_truth(self, i: int) -> float:
-        """The Rosenstein MLE of trial ``i``'s true trajectory (computed once per process)."""
-        return mle_truth(self.ts.system, self.ts.states[i], float(np.diff(self.ts.times[:2])[0]))
 
     def reconstruct(self, indices: list[int]) -> Reconstruction:
         """The method's reconstruction of ``indices``, checked; any failure a MethodFailure."""
@@ -195,20 +212,9 @@ class ConditionRun:
         for b, (i, before) in enumerate(todo):
             diagnostics = (rec.diagnostics or [{}] * len(todo))[b] or {}
             p_hat = None if rec.params is None else np.asarray(rec.params)[b]
-            status, metrics = score_trial(
-                system=self.ts.system,
-                x_hat=np.asarray(rec.states)[b],
-                x=self.ts.states[i],
-                mask=self.ts.mask[i],
-                dt=float(self.ts.times[1] - self.ts.times[0]),
-                p_hat=p_hat,
-                p=self.ts.params[i],
-                scale=self.scale,
-                mle_truth=self.mle_truth(i),
-                channels=self.ts.channels,
+            status, metrics = score_reconstruction(
+                self.ts, i, x_hat=np.asarray(rec.states)[b], p_hat=p_hat, diagnostics=diagnostics
             )
-            if diagnostics.get("diverged"):
-                status = DIVERGED
             if self.spec.save_reconstructions:
                 save_reconstruction(
                     reconstructions_dir(self.rf.path),

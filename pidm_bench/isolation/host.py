@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from pidm_bench.core import guard
-from pidm_bench.core.errors import BenchError, ConfigError
+from pidm_bench.core.errors import BenchError, ConfigError, UnknownNameError
 from pidm_bench.core.interface import Method, ObservationBatch, Reconstruction
 from pidm_bench.core.kinds import IN_PROCESS, PROCESS, SANDBOX
 from pidm_bench.data.manifest import manifest_path
@@ -43,10 +43,12 @@ from pidm_bench.isolation.session import (
     MethodDescription,
     MethodSession,
     batch_message,
+    distribution_of,
     reconstruction_from_message,
 )
 from pidm_bench.isolation.wire import Channel, ChannelClosed, ChannelTimeout, ProtocolError
 from pidm_bench.isolation.worker import error_text
+from pidm_bench.store.model_cache import ensure_recorded, owner_directory
 from pidm_bench.systems import SYSTEM_NAMES
 
 # glibc hands a freed block of more than 128 KiB straight back to the kernel, and setting
@@ -140,6 +142,10 @@ class WorkerHost:
         if isolation not in (PROCESS, SANDBOX):
             raise ValueError(f"WorkerHost runs {PROCESS!r} or {SANDBOX!r}, not {isolation!r}")
         self.request, self.isolation = request, isolation
+        try:  # from metadata, before any of the method's code runs: its model cache folder
+            self.owner = distribution_of(request.method)[0]
+        except UnknownNameError:  # the worker's load names the problem
+            self.owner = "unregistered"
         self.hidden = held_out_paths(results_dirs or [])
         self.private = Path(tempfile.mkdtemp(prefix="pidm-bench-worker-"))
         shutil.copy2(manifest_path(), self.private / manifest_path().name)
@@ -168,11 +174,16 @@ class WorkerHost:
         make_undumpable()  # before the first worker exists: none can read this process
         argv = [sys.executable, "-m", "pidm_bench.isolation.worker"]
         if self.isolation == SANDBOX:
+            models = owner_directory(self.owner)
+            models.mkdir(parents=True, exist_ok=True)
             argv = sandbox.wrap(
                 argv,
                 hidden=self.hidden,
-                writable=[cache_dir()],
-                readable=[self.private, *_worker_reads()],
+                # its own model folder only: the rest of the cache (other methods' models, the
+                # harness's index of them, the training trajectories) it can read, not change;
+                # a training trajectory not cached yet is regenerated in its memory
+                writable=[models],
+                readable=[self.private, cache_dir(), *_worker_reads()],
                 gpu=self.request.device.startswith("cuda"),
             )
         hits_read, hits_write = os.pipe()
@@ -302,7 +313,8 @@ class WorkerHost:
             reply, _ = self._call("load", {"op": "load", "request": self.request.to_json()})
             self.description = MethodDescription.from_json(reply["description"])
             if self.fit_info is not None:  # a restart: restore the fitted model (from the cache)
-                self._call("fit", {"op": "fit", "progress": False})
+                reply, _ = self._call("fit", {"op": "fit", "progress": False})
+                self._record(reply["fit_info"])
         assert self.description is not None
         return self.description
 
@@ -313,7 +325,19 @@ class WorkerHost:
         header = {"op": "fit", "progress": progress, "refit_before": refit_before}
         reply, _ = self._call("fit", header, timeout_s=timeout_s)
         self.fit_info = dict(reply["fit_info"])
+        self._record(self.fit_info)
         return self.fit_info
+
+    def _record(self, fit_info: dict[str, Any]) -> None:
+        """Record in the harness's index the cache entry the worker fitted or restored."""
+        if "model_dir" not in fit_info:  # not trainable: nothing cached
+            return
+        try:
+            ensure_recorded(
+                Path(str(fit_info["model_dir"])), owner=self.owner, fitted=not fit_info.get("cached")
+            )
+        except (ValueError, OSError) as exc:
+            raise MethodFailure(str(exc)) from None
 
     def reconstruct(self, batch: ObservationBatch, timeout_s: float | None = None) -> Reconstruction:
         self.start()
@@ -379,7 +403,12 @@ class InProcessHost:
     ) -> dict[str, Any]:
         self.start()
         assert self.session is not None
-        return self._guarded(self.session.fit, progress, refit_before, timeout_s=timeout_s)
+        info = self._guarded(self.session.fit, progress, refit_before, timeout_s=timeout_s)
+        if "model_dir" in info:  # trusted code in this process: what it fitted is recorded
+            ensure_recorded(
+                Path(info["model_dir"]), owner=self.session.distribution, fitted=not info["cached"]
+            )
+        return info
 
     def reconstruct(self, batch: ObservationBatch, timeout_s: float | None = None) -> Reconstruction:
         self.start()

@@ -74,11 +74,24 @@ class MethodDescription:
         return cls(**{f.name: data[f.name] for f in fields(cls)})
 
 
-def _resolve(method: str) -> tuple[type[Method], str, str]:
-    """The class of ``method`` and the distribution (name, version) it comes from."""
+def distribution_of(method: str) -> tuple[str, str]:
+    """The distribution (name, version) that ``method`` (a registered name or ``module:Class``)
+    comes from, read from installed metadata without importing it: the harness names a
+    worker's own model cache folder by it before any of the method's code runs."""
     if ":" not in method:
         entry = get_entry(method)
-        return entry.load(), entry.distribution, entry.version
+        return entry.distribution, entry.version
+    from importlib.metadata import packages_distributions, version
+
+    dists = packages_distributions().get(method.partition(":")[0].split(".")[0], [])
+    return (dists[0], version(dists[0])) if dists else ("unregistered", "?")
+
+
+def _resolve(method: str) -> tuple[type[Method], str, str]:
+    """The class of ``method`` and the distribution (name, version) it comes from."""
+    distribution, package_version = distribution_of(method)
+    if ":" not in method:
+        return get_entry(method).load(), distribution, package_version
     module_name, _, qualname = method.partition(":")
     try:
         obj: Any = importlib.import_module(module_name)
@@ -88,10 +101,7 @@ def _resolve(method: str) -> tuple[type[Method], str, str]:
         raise PluginError(f"method class {method} does not import: {type(exc).__name__}: {exc}") from exc
     if not (isinstance(obj, type) and issubclass(obj, Method)):
         raise PluginError(f"{method} is not a pidm_bench.core.interface.Method subclass")
-    from importlib.metadata import packages_distributions, version
-
-    dists = packages_distributions().get(module_name.split(".")[0], [])
-    return obj, (dists[0] if dists else "unregistered"), (version(dists[0]) if dists else "?")
+    return obj, distribution, package_version
 
 
 def private_copy(system: System) -> System:
@@ -145,7 +155,12 @@ class MethodSession:
 
     def fit(self, progress: bool = True, refit_before: float | None = None) -> dict[str, Any]:
         self.fit_info = fit_or_load(
-            self.method, self.request.system, self.request.device, progress, refit_before
+            self.method,
+            self.request.system,
+            self.request.device,
+            progress,
+            refit_before,
+            owner=self.distribution,
         )
         count = self.method.parameter_count()
         self.fit_info["parameters"] = None if count is None else int(count)

@@ -10,9 +10,9 @@ from __future__ import annotations
 import json
 from typing import Any
 
-from pidm_bench.core.registry import get_method
+from pidm_bench.core.registry import get_entry, get_method
 from pidm_bench.store import shipped
-from pidm_bench.store.model_cache import INFO_NAME, fit_name, model_directory
+from pidm_bench.store.model_cache import INFO_NAME, fit_name, model_directory, recorded_fitted_at
 from pidm_bench.systems import SYSTEM_NAMES, get_system
 
 # the official learned methods (and the ensemble filters' climatology), whose cpu-profile
@@ -25,6 +25,11 @@ def _method(name: str, system: str, profile: str):
     cls = get_method(name)
     sys_ = get_system(system)
     return cls(sys_, cls.configure(profile, sys_))
+
+
+def _directory(name: str, method, system: str):
+    """The model cache entry of the registered method ``name`` and its key."""
+    return model_directory(method, system, owner=get_entry(name).distribution)
 
 
 def _size_mb(folder) -> float:
@@ -42,9 +47,13 @@ def export_checkpoints(
     for name in methods:
         for system in systems:
             method = _method(name, system, profile)
-            directory, key = model_directory(method, system)
+            directory, key = _directory(name, method, system)
             if not (directory / INFO_NAME).is_file():
                 rows.append({"method": name, "system": system, "model_key": key, "exported": "not cached"})
+                continue
+            if recorded_fitted_at(directory) is None:  # only what the harness recorded ships
+                verdict = "not exported: its files differ from the harness's index (run it again to refit)"
+                rows.append({"method": name, "system": system, "model_key": key, "exported": verdict})
                 continue
             shipped.export(directory, fit_name(method), system)
             target = shipped.checkpoint_dir(fit_name(method), system)
@@ -66,7 +75,7 @@ def shipped_rows(profile: str) -> list[dict[str, Any]]:
                 rows.append({"method": name, "system": system, "shipped": "no"})
                 continue
             card = json.loads(card_path.read_text())
-            _, key = model_directory(method, system)
+            _, key = _directory(name, method, system)
             rows.append(
                 {
                     "method": name,
@@ -86,7 +95,7 @@ def compare_rows(profile: str) -> list[dict[str, Any]]:
     for name in OFFICIAL_LEARNED:
         for system in SYSTEM_NAMES:
             method = _method(name, system, profile)
-            directory, key = model_directory(method, system)
+            directory, key = _directory(name, method, system)
             if not (shipped.checkpoint_dir(fit_name(method), system) / shipped.MANIFEST).is_file():
                 verdict = "nothing shipped"
             elif not (directory / INFO_NAME).is_file():

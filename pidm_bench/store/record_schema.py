@@ -24,6 +24,7 @@ SCORED_METRICS = ("rmse", "rmse_paper")
 # how a merged submission's records were checked (``provenance.verification``); the
 # suite's own runs carry no mark
 SELF_REPORTED = "self-reported"
+VERIFIED = "verified"
 Verification = Literal["self-reported", "verified"]
 
 

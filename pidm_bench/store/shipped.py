@@ -84,6 +84,26 @@ def differing_files(cache_entry: Path, fit_name: str, system: str, root: Path | 
     ]
 
 
+def is_shipped_copy(
+    cache_entry: Path, fit_name: str, system: str, key: str, root: Path | None = None
+) -> bool:
+    """Whether the cache entry ``cache_entry`` holds exactly the shipped checkpoint of the
+    model ``key``: the same files, the weights byte for byte (its ``fit_info.json`` gains the
+    restore's note and is left out). Such an entry is trusted without the harness's index
+    record, since its hashes are the package's own (a checkpoint restored in a process that
+    records nothing, e.g. a method session opened directly)."""
+    card_path = checkpoint_dir(fit_name, system, root) / MANIFEST
+    if not card_path.is_file():
+        return False
+    card = json.loads(card_path.read_text())
+    files = {p.name for p in cache_entry.iterdir() if p.is_file()}
+    return (
+        card.get("model_key") == key
+        and files == set(card["files"])
+        and not differing_files(cache_entry, fit_name, system, root)
+    )
+
+
 def export(cache_entry: Path, fit_name: str, system: str, root: Path | None = None) -> dict[str, Any]:
     """Write the cache entry ``cache_entry`` (a folder of ``pidm_bench.store.model_cache``) as the
     shipped checkpoint of ``fit_name`` on ``system``; returns its card."""

@@ -3,7 +3,9 @@ provenance, into one file; ``pidm-bench merge`` validates a bundle and adds it t
 leaderboard's results.
 
 A bundle is gzipped JSON lines: a header (bundle version, method, profile, suite version,
-the sha256 of the frozen test files it was scored on, when it was made), then every record.
+the sha256 of the frozen test files it was scored on, when it was made), then every record,
+then one ``{"reconstruction": ...}`` line per scored trial whose reconstruction the run saved
+(``run --save-reconstructions``): what ``pidm-bench verify`` rescores against the truth.
 A bundle is never believed. It is read within a budget (``MAX_BUNDLE_BYTES`` compressed and
 decompressed, ``MAX_BUNDLE_LINES`` lines, ``MAX_LINE_BYTES`` a line), so a gzip bomb is
 refused while it inflates.
@@ -17,8 +19,9 @@ x 30 trials); mix configurations within a condition; or name a method that belon
 another source: a built-in (whose records are the suite's own runs), a plugin registered
 here by another distribution, or a method the target already holds from anything but this
 same bundle. Every merged record is marked in its provenance with the bundle's sha256 and
-how it was verified (``self-reported`` until ``pidm-bench verify`` exists). Records already
-in the target are not written twice.
+how it was verified (``verified``: a passing report of ``pidm-bench verify`` for this
+bundle's sha256; ``self-reported`` otherwise). Records already in the target are not written
+twice.
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ import unicodedata
 import zlib
 from collections import defaultdict
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from pidm_bench import __version__
 from pidm_bench.core.arrays import json_default
@@ -42,12 +45,14 @@ from pidm_bench.data.manifest import load_manifest
 from pidm_bench.data.protocols import DEFAULT_PROTOCOL, get_protocol
 from pidm_bench.data.splits import SPLITS, TEST_SPLITS
 from pidm_bench.data.store import sha256_file
-from pidm_bench.store.record_schema import SELF_REPORTED, Verification, validate_record
+from pidm_bench.store.reconstructions import read_reconstructions, reconstructions_dir
+from pidm_bench.store.record_schema import SELF_REPORTED, VERIFIED, Verification, validate_record
 from pidm_bench.store.results import ResultsFile, dedupe, results_file, scan_file, trial_key
 from pidm_bench.systems import SYSTEM_NAMES
 
 BUNDLE_VERSION = 1
-# a genuine bundle of 300 records is about 0.5 MB decompressed and a record about 2 kB
+# a genuine bundle of 300 records is about 0.5 MB decompressed and a record about 2 kB; with
+# its 300 reconstructions about 42 MB, the longest line (lorenz96's) about 0.4 MB
 MAX_BUNDLE_BYTES = 64 << 20
 MAX_LINE_BYTES = 1 << 20
 MAX_BUNDLE_LINES = 100_000
@@ -55,6 +60,18 @@ MAX_BUNDLE_LINES = 100_000
 NAME_FIELDS = ("method", "base_method", "profile", "protocol", "system", "split")
 # metrics that are properties of the dynamics, not errors: they may be negative
 SIGNED_METRICS = ("mle_truth", "mle_reconstruction", "param_estimates")
+# the key of a bundle line that holds one trial's saved reconstruction, not a record
+RECONSTRUCTION = "reconstruction"
+
+
+class Bundle(NamedTuple):
+    """A bundle as read: its header, raw records and reconstruction lines (neither validated
+    yet) and the sha256 of the file."""
+
+    header: dict[str, Any]
+    records: list[Any]
+    reconstructions: list[Any]
+    sha256: str
 
 
 def _frozen() -> dict[str, str]:
@@ -65,16 +82,48 @@ def _frozen() -> dict[str, str]:
     }
 
 
-def bundle(results_dir: Path, profile: str, method: str, out: Path) -> tuple[Path, int]:
-    """Write ``method``'s records under ``results_dir/profile`` to the bundle ``out``;
-    returns the path and the number of records."""
+def _saved_reconstructions(path: Path, records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The reconstruction lines of the scored trials of the condition file ``path``: the
+    states (steps x channels, in the system's channel order) and parameter estimates a run
+    with ``--save-reconstructions`` saved beside it."""
+    frame = read_reconstructions(reconstructions_dir(path))
+    if frame.empty:
+        return []
+    scored = {r["trial"]: r for r in records if r["status"] != "failed"}
+    out = []
+    for trial, rows in frame.groupby("trial", sort=True):
+        if int(trial) not in scored:
+            continue
+        record = scored[int(trial)]
+        rows = rows.sort_values("step")
+        params = [c for c in rows.columns if c.startswith("param_")]
+        states = [c for c in rows.columns if c not in ("trial", "step", "t") and c not in params]
+        out.append(
+            {
+                RECONSTRUCTION: {
+                    **{k: record[k] for k in ("system", "split", "protocol", "trial")},
+                    "channels": states,
+                    "states": rows[states].to_numpy(dtype=float).tolist(),
+                    "params": rows[params].iloc[0].to_numpy(dtype=float).tolist() if params else None,
+                }
+            }
+        )
+    return out
+
+
+def bundle(results_dir: Path, profile: str, method: str, out: Path) -> tuple[Path, int, int]:
+    """Write ``method``'s records under ``results_dir/profile``, and the reconstructions saved
+    beside them, to the bundle ``out``; returns the path and the numbers of records and of
+    reconstructions."""
     folder = Path(results_dir) / profile / method
     records: list[dict[str, Any]] = []
+    reconstructions: list[dict[str, Any]] = []
     for path in sorted(folder.glob("*.jsonl")):
         scan = scan_file(path)
         if scan.problems:
             raise BenchError(f"{scan.problems[0]}; fix or remove that line before bundling")
         records += scan.records
+        reconstructions += _saved_reconstructions(path, scan.records)
     if not records:
         raise BenchError(
             f"no records of {method} under {folder}; run 'pidm-bench run --method {method}' first"
@@ -87,12 +136,13 @@ def bundle(results_dir: Path, profile: str, method: str, out: Path) -> tuple[Pat
         "frozen_sha256": _frozen(),
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "records": len(records),
+        "reconstructions": len(reconstructions),
     }
     out.parent.mkdir(parents=True, exist_ok=True)
     with gzip.open(out, "wt", encoding="utf-8") as f:
-        for item in (header, *records):
+        for item in (header, *records, *reconstructions):
             f.write(json.dumps(item, default=json_default, allow_nan=True) + "\n")
-    return out, len(records)
+    return out, len(records), len(reconstructions)
 
 
 def _bundle_lines(path: Path) -> list[Any]:
@@ -126,18 +176,21 @@ def _bundle_lines(path: Path) -> list[Any]:
     return lines
 
 
-def read_bundle(path: Path) -> tuple[dict[str, Any], list[Any], str]:
-    """The header, raw records (not yet validated) and sha256 of a bundle."""
+def read_bundle(path: Path) -> Bundle:
+    """The header, raw records and reconstructions (not yet validated) and sha256 of a bundle."""
     path = Path(path)
     try:
         lines = _bundle_lines(path)
-    except (OSError, EOFError, zlib.error, json.JSONDecodeError, UnicodeDecodeError) as exc:
+    except (OSError, EOFError, zlib.error, json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
         raise BenchError(
             f"{path} is not a pidm-bench bundle ({exc}); make one with 'pidm-bench bundle'"
         ) from None
     if not lines or not isinstance(lines[0], dict) or lines[0].get("bundle_version") != BUNDLE_VERSION:
         raise BenchError(f"{path} has no bundle header of version {BUNDLE_VERSION}")
-    return lines[0], lines[1:], sha256_file(path)
+    body = lines[1:]
+    saved = [item for item in body if isinstance(item, dict) and set(item) == {RECONSTRUCTION}]
+    records = [item for item in body if not (isinstance(item, dict) and set(item) == {RECONSTRUCTION})]
+    return Bundle(lines[0], records, saved, sha256_file(path))
 
 
 def name_problem(value: Any) -> str | None:
@@ -242,10 +295,9 @@ def _owner_problems(method: str, sources: set[Any], target: Path, profile: str, 
     return []
 
 
-def bundle_problems(
-    header: dict[str, Any], raw: list[Any], target: Path, sha256: str
-) -> tuple[list[dict], list[str]]:
-    """The bundle's valid records and every reason to refuse it (one line each)."""
+def valid_records(header: dict[str, Any], raw: list[Any]) -> tuple[list[dict], list[str]]:
+    """The bundle's records, each valid, of its method and profile, safely named and inside
+    the frozen set, or (none and) every reason one is not (one line each)."""
     problems = _header_problems(header)
     if problems:
         return [], problems
@@ -263,6 +315,14 @@ def bundle_problems(
             problems.append(f"line {number}: {reason}")
         else:
             records.append(record)
+    return ([], problems) if problems else (records, [])
+
+
+def bundle_problems(
+    header: dict[str, Any], raw: list[Any], target: Path, sha256: str
+) -> tuple[list[dict], list[str]]:
+    """The bundle's valid records and every reason to refuse it (one line each)."""
+    records, problems = valid_records(header, raw)
     if problems:
         return [], problems
     problems += _attempt_problems(records)
@@ -303,12 +363,25 @@ def bundle_problems(
     return records, problems
 
 
-def merge(path: Path, target: Path, *, verification: Verification = SELF_REPORTED) -> int:
+def merge(
+    path: Path,
+    target: Path,
+    *,
+    verification: Verification = SELF_REPORTED,
+    verified_sha256: str | None = None,
+) -> int:
     """Validate the bundle ``path`` and append its records to the results folder ``target``,
     each marked with the bundle's sha256 and ``verification``; returns the number of records
-    written (those already there are skipped). Nothing is written unless the whole bundle is
-    valid."""
-    header, raw, sha256 = read_bundle(path)
+    written (those already there are skipped). ``verified`` needs ``verified_sha256``, the
+    hash a passing verification report names, to be this bundle's (read here, so a bundle
+    swapped after its report was checked is refused). Nothing is written unless the whole
+    bundle is valid."""
+    header, raw, _, sha256 = read_bundle(path)
+    if verification == VERIFIED and verified_sha256 != sha256:
+        raise BenchError(
+            f"{path} is refused: its sha256 {sha256} is not the verified bundle's {verified_sha256}; "
+            f"run 'pidm-bench verify {path}' again"
+        )
     records, problems = bundle_problems(header, raw, target, sha256)
     if problems:
         raise BenchError(

@@ -10,9 +10,9 @@ from typing import Any
 import numpy as np
 
 from pidm_bench.core.interface import Method
-from pidm_bench.core.registry import get_method
+from pidm_bench.core.registry import get_entry, get_method
 from pidm_bench.science import metrics
-from pidm_bench.store.model_cache import fit_or_load
+from pidm_bench.store.model_cache import fit_and_record
 from pidm_bench.systems import System
 
 
@@ -32,7 +32,7 @@ def fitted_cpu_method(name: str, system: System, overrides: dict[str, Any]) -> t
     its fit record. Progress bars are off where the method has the key."""
     cls = get_method(name)
     method = cls(system, quiet_configuration(cls, "cpu", system, overrides))
-    return method, fit_or_load(method, system.name, progress=False)
+    return method, fit_and_record(method, system.name, owner=get_entry(name).distribution, progress=False)
 
 
 def held_out_trials(config: dict[str, Any], trials: int) -> list[int]:
