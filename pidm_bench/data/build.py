@@ -13,11 +13,16 @@ import numpy as np
 import scipy
 
 from pidm_bench import __version__
-from pidm_bench.core.errors import DatasetError
 from pidm_bench.data.api import PROTOCOL_HASHES, DataHashWarning, load_test_set, load_training_set
 from pidm_bench.data.cache import combined_hash, trajectories, trajectory_hash
 from pidm_bench.data.generate import GeneratorSettings, Trajectory
-from pidm_bench.data.manifest import load_manifest, manifest_path, manifest_problems, save_manifest
+from pidm_bench.data.manifest import (
+    load_manifest,
+    manifest_path,
+    manifest_problems,
+    manifest_to_update,
+    save_manifest,
+)
 from pidm_bench.data.normalisation import Normalisation
 from pidm_bench.data.observe import make_test_set
 from pidm_bench.data.paths import datasets_dir, restore_hint, test_file_name
@@ -49,10 +54,7 @@ def build(
     default protocol are written and the manifest updated. Returns one line per system."""
     directory = directory or datasets_dir()
     directory.mkdir(parents=True, exist_ok=True)
-    try:
-        manifest = load_manifest(directory, check=False)
-    except DatasetError:
-        manifest = {"systems": {}}
+    manifest = manifest_to_update(directory)
     protocol = get_protocol(DEFAULT_PROTOCOL)
     settings = GeneratorSettings()
     report = []

@@ -132,6 +132,15 @@ def load_manifest(directory: Path | None = None, check: bool = True) -> dict:
     return manifest
 
 
+def manifest_to_update(directory: Path) -> dict:
+    """The manifest in ``directory`` as it is, unchecked, for a build that adds to it; an
+    empty one where there is none yet (or it does not read)."""
+    try:
+        return load_manifest(directory, check=False)
+    except DatasetError:
+        return {"systems": {}}
+
+
 def save_manifest(manifest: dict, directory: Path | None = None) -> Path:
     path = manifest_path(directory)
     path.parent.mkdir(parents=True, exist_ok=True)

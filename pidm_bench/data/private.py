@@ -23,7 +23,7 @@ from pidm_bench import __version__
 from pidm_bench.core.errors import BenchError, DatasetError
 from pidm_bench.data.build import _summary
 from pidm_bench.data.cache import combined_hash, trajectories, trajectory_hash
-from pidm_bench.data.manifest import load_manifest, manifest_path, save_manifest
+from pidm_bench.data.manifest import load_manifest, manifest_path, manifest_to_update, save_manifest
 from pidm_bench.data.normalisation import Normalisation
 from pidm_bench.data.observe import make_test_set
 from pidm_bench.data.paths import datasets_dir, test_file_name
@@ -93,10 +93,7 @@ def build_private(
             "(unset PIDM_BENCH_DATASETS)"
         )
     out.mkdir(parents=True, exist_ok=True)
-    try:
-        manifest = load_manifest(out, check=False)
-    except DatasetError:
-        manifest = {"systems": {}}
+    manifest = manifest_to_update(out)
     fp = fingerprint(key)
     if manifest["systems"] and manifest.get(PRIVATE_KEY, {}).get("key_fingerprint") != fp:
         raise BenchError(f"--out {out} holds another test set; give an empty folder or the one of this key")
