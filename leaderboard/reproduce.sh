@@ -14,7 +14,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 methods=("$@")
-[ ${#methods[@]} -gt 0 ] || methods=(pidm-dp gru-ode esn csdi pure-ai ddpm-prior enks-aug enks enkf-aug enkf cubic-spline linear-interp)
+[ ${#methods[@]} -gt 0 ] || methods=(pidm-dp gru-ode esn csdi pure-ai ddpm-prior 4dvar ienks-aug ienks enks-aug enks enkf-aug enkf cubic-spline linear-interp)
 
 # CPU seconds the whole machine has spent busy (user, nice, system, irq, softirq in
 # /proc/stat): the method workers run in sandboxes and pools whose usage bash's `times`

@@ -16,7 +16,12 @@ training trajectories, see ``methods.ensemble.climatology``), never from the tes
 the paper's code seeded it around the true x(0). The prior of the augmented parameters is
 the paper code's: training-range midpoint + N(0, (0.3 width)^2). The reconstruction is the
 ensemble mean at every step (the analysis mean at observed steps; the smoothers: the
-smoothed mean). Blown-up members are replaced and counted; a trial whose ensemble is lost
+smoothed mean). The samples (``Reconstruction.samples``, scored by CRPS, coverage and
+rank histograms) are the members behind that mean: the filters' analysis members, the
+smoothers' smoothed members (``rts_smooth_members``), in float32 (30 Lorenz-96 trials of
+50 members: 120 MB instead of 240 over the worker's wire; the smoothers keep the analysis
+and forecast members of every step for the backward pass, 240 MB more for that batch).
+Blown-up members are replaced and counted; a trial whose ensemble is lost
 comes back NaN from that step on (from the smoothers, NaN at every step, since the backward
 pass starts from the last one), with ``diverged`` in its diagnostics.
 """
@@ -36,7 +41,14 @@ from pidm_bench.core.interface import (
     Reconstruction,
     TrainingData,
 )
-from pidm_bench.methods.ensemble import Climatology, FilterResult, FilterSettings, rts_smooth, run_filter
+from pidm_bench.methods.ensemble import (
+    Climatology,
+    FilterResult,
+    FilterSettings,
+    rts_smooth,
+    rts_smooth_members,
+    run_filter,
+)
 from pidm_bench.science.integrators import rk4_integrate
 from pidm_bench.systems import System
 from pidm_bench.systems.base import VectorField
@@ -153,6 +165,7 @@ class _EnsembleMethod(Method):
             blowup_bound=self.config["blowup_factor"] * self.system.amplitude_bound,
             reset_jitter=self.config["reset_jitter"],
             keep_gains=keep_gains,
+            keep_members=True,
         )
 
     def _assimilate(
@@ -162,8 +175,9 @@ class _EnsembleMethod(Method):
         forecast: StepForecast,
         rngs: list[np.random.Generator],
         smooth: bool = False,
-    ) -> tuple[FilterResult, np.ndarray | None]:
-        """The filter on the sample grid (and, with ``smooth``, the RTS smoothed means), from
+    ) -> tuple[FilterResult, np.ndarray | None, np.ndarray | None]:
+        """The filter on the sample grid (and, with ``smooth``, the RTS smoothed means and
+        members (B, N, L, n)), from
         ``initial`` (B, N, n); ``forecast(ensemble, dt, trials)`` advances the members of the
         batch's ``trials`` by ``dt``. Observations off the grid (``batch.obs_times``) are
         assimilated trial by trial on the union of the sample and observation times, and the
@@ -180,24 +194,33 @@ class _EnsembleMethod(Method):
                 settings,
                 batch.channels,
             )
-            return result, self._smoothed(result) if smooth else None
+            if not smooth:
+                return result, None, None
+            return result, self._smoothed(result), self._smoothed_members(result)
         trials = [
             self._off_grid(batch, b, initial[b : b + 1], forecast, rngs[b], settings)
             for b in range(len(batch))
         ]
-        results, smoothed = zip(*trials, strict=True)
+        results, smoothed, smoothed_members = zip(*trials, strict=True)
         joined = FilterResult(
             *(np.concatenate([getattr(r, f) for r in results]) for f in ("mean_f", "mean_a")),
             None,
             *(
                 np.concatenate([getattr(r, f) for r in results])
-                for f in ("final", "resets", "analyses", "lost_at")
+                for f in ("final", "resets", "analyses", "lost_at", "members_a")
             ),
         )
-        return joined, np.concatenate(smoothed) if smooth else None
+        if not smooth:
+            return joined, None, None
+        return joined, np.concatenate(smoothed), np.concatenate(smoothed_members)
 
     def _smoothed(self, result: FilterResult) -> np.ndarray:
         return rts_smooth(result.mean_a, result.mean_f, result.gains, self.config["smoother_damping"])
+
+    def _smoothed_members(self, result: FilterResult) -> np.ndarray:
+        assert result.members_a is not None and result.members_f is not None
+        damping = self.config["smoother_damping"]
+        return rts_smooth_members(result.members_a, result.members_f, result.gains, damping)
 
     def _off_grid(
         self,
@@ -207,7 +230,7 @@ class _EnsembleMethod(Method):
         forecast: StepForecast,
         rng: np.random.Generator,
         settings: FilterSettings,
-    ) -> tuple[FilterResult, np.ndarray | None]:
+    ) -> tuple[FilterResult, np.ndarray | None, np.ndarray | None]:
         """Trial ``b`` on the union of its sample and observation times."""
         t_obs = batch.obs_times[b]
         seen = np.isfinite(t_obs)
@@ -228,7 +251,10 @@ class _EnsembleMethod(Method):
             settings,
             batch.channels,
         )
-        smoothed = self._smoothed(result)[:, at_samples] if settings.keep_gains else None
+        smoothed = members = None
+        if settings.keep_gains:
+            smoothed = self._smoothed(result)[:, at_samples]
+            members = self._smoothed_members(result)[:, :, at_samples]
         lost = result.lost_at
         sample_lost = np.where(lost >= 0, np.searchsorted(at_samples, lost), -1)
         on_samples = FilterResult(
@@ -239,8 +265,9 @@ class _EnsembleMethod(Method):
             result.resets,
             result.analyses,
             sample_lost,
+            result.members_a[:, :, at_samples],
         )
-        return on_samples, smoothed
+        return on_samples, smoothed, members
 
     def _diagnostics(self, result: FilterResult) -> list[dict[str, Any]]:
         return [
@@ -259,9 +286,13 @@ class EnKF(_EnsembleMethod):
     """Stochastic EnKF with the true parameters (oracle); reconstruction = ensemble mean."""
 
     name = "enkf"
-    capabilities = Capabilities(oracle=True, trainable=True, partial_observation=True, irregular_times=True)
+    capabilities = Capabilities(
+        oracle=True, trainable=True, partial_observation=True, irregular_times=True, probabilistic=True
+    )
 
-    def _run(self, batch: ObservationBatch, smooth: bool) -> tuple[FilterResult, np.ndarray | None]:
+    def _run(
+        self, batch: ObservationBatch, smooth: bool
+    ) -> tuple[FilterResult, np.ndarray | None, np.ndarray | None]:
         rngs = self._rngs(batch)
         params = np.asarray(batch.true_params, dtype=float)[:, None, :]
 
@@ -271,8 +302,10 @@ class EnKF(_EnsembleMethod):
         return self._assimilate(batch, self._initial_states(rngs), forecast, rngs, smooth)
 
     def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
-        result, _ = self._run(batch, smooth=False)
-        return Reconstruction(states=result.mean_a, diagnostics=self._diagnostics(result))
+        result, _, _ = self._run(batch, smooth=False)
+        return Reconstruction(
+            states=result.mean_a, samples=result.members_a, diagnostics=self._diagnostics(result)
+        )
 
 
 class EnKS(EnKF):
@@ -281,8 +314,8 @@ class EnKS(EnKF):
     name = "enks"
 
     def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
-        result, states = self._run(batch, smooth=True)
-        return Reconstruction(states=states, diagnostics=self._diagnostics(result))
+        result, states, members = self._run(batch, smooth=True)
+        return Reconstruction(states=states, samples=members, diagnostics=self._diagnostics(result))
 
 
 class AugmentedEnKF(_EnsembleMethod):
@@ -291,7 +324,11 @@ class AugmentedEnKF(_EnsembleMethod):
 
     name = "enkf-aug"
     capabilities = Capabilities(
-        estimates_parameters=True, trainable=True, partial_observation=True, irregular_times=True
+        estimates_parameters=True,
+        trainable=True,
+        partial_observation=True,
+        irregular_times=True,
+        probabilistic=True,
     )
 
     def _initial_params(self, rngs: list[np.random.Generator]) -> np.ndarray:
@@ -301,7 +338,9 @@ class AugmentedEnKF(_EnsembleMethod):
         shape = (self.config["members"], len(ranges))
         return np.stack([ranges.mean(axis=1) + std * r.standard_normal(shape) for r in rngs])
 
-    def _run(self, batch: ObservationBatch, smooth: bool) -> tuple[FilterResult, np.ndarray | None]:
+    def _run(
+        self, batch: ObservationBatch, smooth: bool
+    ) -> tuple[FilterResult, np.ndarray | None, np.ndarray | None]:
         """The filter on the augmented ensemble (B, N, D + P), states first: the forecast
         propagates each member's state with its own parameters and keeps the parameters."""
         rngs = self._rngs(batch)
@@ -315,10 +354,12 @@ class AugmentedEnKF(_EnsembleMethod):
         return self._assimilate(batch, initial, forecast, rngs, smooth)
 
     def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
-        result, _ = self._run(batch, smooth=False)
+        result, _, _ = self._run(batch, smooth=False)
         dim = self.system.state_dim
+        assert result.members_a is not None
         return Reconstruction(
             states=result.mean_a[..., :dim],
+            samples=result.members_a[..., :dim],
             params=result.final[..., dim:].mean(axis=1),
             diagnostics=self._diagnostics(result),
         )
@@ -351,10 +392,12 @@ class AugmentedEnKS(AugmentedEnKF):
     name = "enks-aug"
 
     def reconstruct(self, batch: ObservationBatch) -> Reconstruction:
-        result, smoothed = self._run(batch, smooth=True)
+        result, smoothed, members = self._run(batch, smooth=True)
         dim = self.system.state_dim
+        assert smoothed is not None and members is not None
         return Reconstruction(
             states=smoothed[..., :dim],
+            samples=members[..., :dim],
             params=smoothed[..., dim:].mean(axis=1),
             diagnostics=self._diagnostics(result),
         )

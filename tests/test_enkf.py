@@ -447,13 +447,13 @@ def test_smoothed_parameters_are_the_final_filter_mean_undamped_and_a_smoothed_t
     val, _ = _lorenz_validation()
     batch = make_batch(val, list(range(6)))
     dim = LORENZ.state_dim
-    _, undamped = _validation_method(AugmentedEnKS, smoother_damping=1.0)._run(batch, smooth=True)
+    _, undamped, _ = _validation_method(AugmentedEnKS, smoother_damping=1.0)._run(batch, smooth=True)
     params = undamped[..., dim:]
     assert np.max(np.ptp(params, axis=1) / np.abs(params.mean(axis=1))) < 1e-8
     final = _validation_method(AugmentedEnKF).reconstruct(batch).params
     np.testing.assert_allclose(params[:, 0], final, rtol=1e-8)
     method = _validation_method(AugmentedEnKS)
-    result, smoothed = method._run(batch, smooth=True)
+    result, smoothed, _ = method._run(batch, smooth=True)
     track_s, track_f = smoothed[:, 100:, dim:], result.mean_a[:, 100:, dim:]
     assert track_s.std(axis=1).mean() < 0.8 * track_f.std(axis=1).mean()
     np.testing.assert_array_equal(method.reconstruct(batch).params, smoothed[..., dim:].mean(axis=1))

@@ -135,6 +135,15 @@ def test_prose_columns_wrap() -> None:
     assert r"\parbox[t]" in tex
 
 
+def test_a_table_of_prose_breaks_across_pages_at_the_line_width_instead_of_shrinking() -> None:
+    rows = [["word " * 15, "text " * 40, "0.5", "holds"]] * 3
+    tex = latex_table("verdict", "Verdict", ["claim", "test", "effect", "verdict"], rows, ["a note"])
+    assert r"\begin{longtable}" in tex and r"\resizebox" not in tex and r"\endhead" in tex
+    widths = [float(w) for w in re.findall(r"p\{([0-9.]+)\\linewidth\}", tex)]
+    assert len(widths) == 4 and 0.9 < sum(widths) + 4 * 0.018 <= 1.0 and min(widths) >= 0.04
+    assert widths[1] > widths[0] > widths[2]  # the longest prose gets the most room
+
+
 @pytest.mark.parametrize(("stem", "headers", "rows"), [("a b", ["a"], [["1"]]), ("t", ["a", "b"], [["1"]])])
 def test_bad_input_raises(stem: str, headers: list[str], rows: list[list[str]]) -> None:
     with pytest.raises(ValueError):
@@ -194,14 +203,10 @@ def test_tex_source(tex_files: list[Path]) -> None:
         # a table is labelled tab:<stem>, each table of a document tab:<stem>-<section>
         label = rf"\\label{{tab:{re.escape(path.stem)}(-[\w.:-]+)?}}"
         assert re.search(label, source), f"{path.name}: no label"
-        for part in (
-            r"\begin{table}",
-            r"\caption{",
-            r"\toprule",
-            r"\midrule",
-            r"\bottomrule",
-            r"\end{table}",
-        ):
+        floats = source.count(r"\begin{table}") + source.count(r"\begin{longtable}")
+        ends = source.count(r"\end{table}") + source.count(r"\end{longtable}")
+        assert floats and floats == ends, f"{path.name}: {floats} tables opened, {ends} closed"
+        for part in (r"\caption{", r"\toprule", r"\midrule", r"\bottomrule"):
             assert part in source, f"{path.name}: no {part}"
 
 

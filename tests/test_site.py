@@ -6,14 +6,18 @@ The browser tests are skipped, not failed, where Chromium, its driver or seleniu
 missing (CI installs them: Debian's chromium and chromium-driver, the 'test' extra). They
 open every page at 1280 x 900 and 400 x 900 (a phone: mobile emulation, so the viewport
 meta is what sets the width), fail on a console error, a local link or image that does not
-resolve, an image that did not decode, or a page wider than a phone's screen, and save a
-screenshot of each into $PIDM_BENCH_SCREENSHOTS (default site-screenshots/ at the
-repository root, not committed).
+resolve, an image that did not decode or is shrunk on a phone, or a page wider than a
+phone's screen, and save a screenshot of each into $PIDM_BENCH_SCREENSHOTS (default
+site-screenshots/ at the repository root, not committed). Then: the index's tally above the
+fold (1280 x 800 and 400 x 800, screenshots index-fold-*.png) and dark mode, a header row
+and first column that stay pinned while a table scrolls, and filters that change the
+visible rows.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import sys
 import time
@@ -32,6 +36,7 @@ from pidm_bench.render.reproduction import write_reproduction
 from pidm_bench.render.site import figures
 from pidm_bench.render.site.build import write_site
 from pidm_bench.render.tables import write_tables
+from pidm_bench.systems import get_system
 
 # one worker runs this module: its module fixtures are built once (pytest-xdist loadgroup)
 pytestmark = pytest.mark.xdist_group("site")
@@ -42,6 +47,7 @@ SAVED = ["linear-interp", "cubic-spline", "enkf-aug"]  # with --save-reconstruct
 UNSAVED = "enks"  # without: its pages say how to save them
 WIDTHS = {"desktop": 1280, "phone": 400}
 HEIGHT = 900
+FOLD = 800  # what a laptop shows before scrolling: the index's answer must fit in it
 
 
 @pytest.fixture(scope="module")
@@ -134,6 +140,110 @@ def test_every_figure_is_an_svg_that_parses(site: Path) -> None:
     assert not list(site.rglob("*.png")), "figures are SVG"
 
 
+class _Nav(HTMLParser):
+    """The links of a page's navigation bar, and those of the index's list of every page."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.bar: list[str] = []
+        self.listed: list[str] = []
+        self._in: list[str] = []
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        a = dict(attrs)
+        if tag in ("nav", "section"):
+            self._in.append("bar" if "bar" in (a.get("class") or "") else a.get("id") or "")
+        elif tag == "a" and a.get("href") and self._in:
+            if self._in[-1] == "bar":
+                self.bar.append(a["href"])
+            elif "pages" in self._in:
+                self.listed.append(a["href"])
+
+    def handle_endtag(self, tag: str) -> None:
+        if tag in ("nav", "section") and self._in:
+            self._in.pop()
+
+
+def _nav(page: Path) -> _Nav:
+    parser = _Nav()
+    parser.feed(page.read_text(encoding="utf-8"))
+    return parser
+
+
+def test_every_page_is_reachable_from_every_navigation_bar(site: Path) -> None:
+    pages = {p.resolve() for p in _pages(site)}
+    listed = {(site / h.split("#")[0]).resolve() for h in _nav(site / "index.html").listed}
+    assert pages - {(site / "index.html").resolve()} <= listed, "the index's list holds every page"
+    for page in _pages(site):
+        bar = {(page.parent / h.split("#")[0]).resolve() for h in _nav(page).bar}
+        assert (site / "index.html").resolve() in bar, f"{page.name}: no bar, or no link home in it"
+        assert bar <= pages, f"{page.name}: its bar links a page that is not there"
+        # the bar's pages and, through the index, every page: at most two clicks away
+        assert bar | listed >= pages - {page.resolve()}
+    leaderboard = {h.split("#")[0] for h in _nav(site / "leaderboard.html").bar}
+    assert {"leaderboard_conditions.html", "leaderboard_cost.html", "reproduction.html"} <= leaderboard, (
+        "pages written after this one are in its bar too (write_index renews every bar)"
+    )
+
+
+def test_the_index_answers_first(site: Path) -> None:
+    """The headline (the best method without the truth, the graded tally, each grade with
+    its colour and icon), the legend and the downloads, from the records."""
+    import json
+
+    from pidm_bench.render.grading import TONE
+    from pidm_bench.render.leaderboard import FLOOR_MARK, ORACLE_MARK, TIE_MARK
+    from pidm_bench.render.site.front import ICONS
+
+    data = json.loads((site / "site.json").read_text(encoding="utf-8"))
+    text = (site / "index.html").read_text(encoding="utf-8")
+    head = data["headline"]
+    assert head["winner"]["name"] != UNSAVED, "the best without the truth is not the oracle"
+    assert head["winner"]["name"] in SAVED and UNSAVED in head["oracles"]
+    assert sum(t["n"] for t in head["tally"]) == head["claims"] > 0
+    for t in head["tally"]:
+        assert t["tone"] == TONE[t["label"]] and t["icon"] == ICONS[t["label"]]
+        assert f'class="tone-{t["tone"]}"' in text and f"{t['n']} {t['label']}" in text
+    assert text.index('id="headline"') < text.index('id="leaderboard"'), "the headline comes first"
+    for mark in (ORACLE_MARK, FLOOR_MARK, TIE_MARK, " ✗"):
+        assert f"<dt>{mark.strip()}</dt>" in text, f"the legend has {mark.strip()}"
+    for download in ("trials.csv", "leaderboard_stats.csv", "site.json"):
+        assert f'href="{download}"' in text
+    import pandas as pd
+
+    trials = pd.read_csv(site / "trials.csv")
+    assert len(trials) == 4 * 4 * len(SYSTEMS) * 2 and {"method", "trial", "m.rmse"} <= set(trials.columns)
+    assert (site / "figures" / "critical-difference.svg").is_file() and "Nemenyi" in text
+    from pidm_bench.render.site.leaderboard import TIE_HEADER
+
+    summary = next(
+        b["table"]
+        for s in data["sections"]
+        if s["key"] == "leaderboard"
+        for b in s["blocks"]
+        if b["kind"] == "table"
+    )
+    ties = [row[summary["headers"].index(TIE_HEADER)]["text"] for row in summary["cells"]]
+    assert ties[0].startswith("a") and all(re.fullmatch(r"[a-z]+", t) for t in ties)
+    assert "commit " in text and "@software{pidm_bench" in text
+
+
+def test_long_pages_have_contents(site: Path) -> None:
+    for name in ("reproduction.html", "grid.html", "systems/lorenz63.html"):
+        text = (site / name).read_text(encoding="utf-8")
+        toc = re.search(r'<nav class="toc".*?</nav>', text, re.S)
+        assert toc, f"{name} has no contents"
+        anchors = re.findall(r'href="#([^"]+)"', toc.group(0))
+        assert len(anchors) >= 3 and all(f'id="{a}"' in text for a in anchors), name
+
+
+def test_every_image_has_its_size(site: Path) -> None:
+    """Width and height on every image, from its SVG: the page keeps its place while it loads."""
+    for page in _pages(site):
+        for tag in re.findall(r"<img [^>]*>", page.read_text(encoding="utf-8")):
+            assert re.search(r'width="[1-9]\d*" height="[1-9]\d*"', tag), f"{page.name}: {tag}"
+
+
 def test_unsaved_reconstructions_are_named_with_the_command_that_saves_them(site: Path) -> None:
     text = (site / "systems" / "lorenz63.html").read_text(encoding="utf-8")
     assert f"The reconstructions of {UNSAVED} on lorenz63 id were not saved" in text
@@ -210,10 +320,10 @@ def browser(tmp_path_factory: pytest.TempPathFactory):
     driver.quit()
 
 
-def _open(driver, page: Path, width: int) -> None:
+def _open(driver, page: Path, width: int, height: int = HEIGHT) -> None:
     driver.execute_cdp_cmd(
         "Emulation.setDeviceMetricsOverride",
-        {"width": width, "height": HEIGHT, "deviceScaleFactor": 1, "mobile": width < 600},
+        {"width": width, "height": height, "deviceScaleFactor": 1, "mobile": width < 600},
     )
     driver.get(page.as_uri())
     deadline = time.monotonic() + 30
@@ -250,6 +360,14 @@ def test_every_page_in_the_browser(site: Path, browser) -> None:
                 parsed = urlparse(url)
                 if parsed.scheme == "file" and not Path(unquote(parsed.path)).is_file():
                     problems.append(f"{name}: {url} does not resolve")
+            if (
+                width < 600
+            ):  # a figure keeps its own size on a phone (its box scrolls): its text stays legible
+                shrunk = browser.execute_script(
+                    "return [...document.images].filter(i => i.width < 0.95 * i.naturalWidth)"
+                    ".map(i => i.getAttribute('src'))"
+                )
+                problems += [f"{name} at {width}px: {src} is shrunk, its text too small" for src in shrunk]
             scroll, inner = browser.execute_script(
                 "return [document.documentElement.scrollWidth, window.innerWidth]"
             )
@@ -265,7 +383,7 @@ def test_clicking_a_header_sorts_numbers_both_ways(tmp_path: Path, browser) -> N
     write_index(tmp_path)
     _open(browser, tmp_path / "sorting.html", WIDTHS["desktop"])
     header = browser.find_element("css selector", "th button")
-    column = "return [...document.querySelectorAll('tbody td')].map(td => td.textContent)"
+    column = "return [...document.querySelectorAll('tbody tr > :first-child')].map(c => c.textContent)"
     direction = "return document.querySelector('th').getAttribute('aria-sort')"
     header.click()
     ascending = ["p<0.001", "[0.1, 0.2]", "n.s.", "1.23 ± 0.4", "3 failed", "12.5 (2 failed)", "text", "—"]
@@ -275,3 +393,80 @@ def test_clicking_a_header_sorts_numbers_both_ways(tmp_path: Path, browser) -> N
     descending = ["12.5 (2 failed)", "3 failed", "1.23 ± 0.4", "n.s.", "[0.1, 0.2]", "p<0.001", "text", "—"]
     assert browser.execute_script(column) == descending
     assert browser.execute_script(direction) == "descending"
+
+
+def _visible_rows(driver) -> int:
+    return driver.execute_script(
+        "return [...document.querySelectorAll('tbody tr')].filter(r => !r.hidden).length"
+    )
+
+
+def test_the_index_answers_above_the_fold(site: Path, browser) -> None:
+    folder = Path(os.environ.get("PIDM_BENCH_SCREENSHOTS") or REPO / "site-screenshots")
+    folder.mkdir(parents=True, exist_ok=True)
+    for kind, width in WIDTHS.items():
+        _open(browser, site / "index.html", width, height=FOLD)
+        bottom, scroll = browser.execute_script(
+            "return [document.querySelector('ul.tally').getBoundingClientRect().bottom,"
+            " document.documentElement.scrollWidth]"
+        )
+        assert bottom <= FOLD, f"at {width}px the verdict's tally ends at {bottom}px, below the fold"
+        assert scroll <= width + 1, f"at {width}px the index scrolls sideways"
+        browser.save_screenshot(str(folder / f"index-fold-{kind}.png"))
+    browser.execute_cdp_cmd(
+        "Emulation.setEmulatedMedia", {"features": [{"name": "prefers-color-scheme", "value": "dark"}]}
+    )
+    try:
+        _open(browser, site / "index.html", WIDTHS["desktop"], height=FOLD)
+        background = browser.execute_script("return getComputedStyle(document.body).backgroundColor")
+        browser.save_screenshot(str(folder / "index-fold-dark.png"))
+    finally:
+        browser.execute_cdp_cmd("Emulation.setEmulatedMedia", {"features": []})
+    red, green, blue = (int(v) for v in re.findall(r"\d+", background)[:3])
+    assert max(red, green, blue) < 64, f"dark mode: the page's background is {background}"
+
+
+def test_header_row_and_first_column_stay_pinned(tmp_path: Path, browser) -> None:
+    headers = ["method", *[f"column {i}" for i in range(20)]]
+    rows = [[f"method-{r}", *[f"{r * i:.3f} ± 0.100" for i in range(20)]] for r in range(80)]
+    write_table(tmp_path, "wide", "wide", headers, rows)
+    write_index(tmp_path)
+    _open(browser, tmp_path / "wide.html", WIDTHS["phone"])
+    box = "document.querySelector('.table-scroll')"
+    before = browser.execute_script(f"return {box}.getBoundingClientRect().top")
+    browser.execute_script(f"{box}.scrollTop = 600; {box}.scrollLeft = 900")
+    header, first, frame, page = browser.execute_script(
+        f"""const b = {box}.getBoundingClientRect();
+        return [document.querySelector('thead th:nth-child(3)').getBoundingClientRect().top,
+                document.querySelector('tbody tr:nth-child(40) th').getBoundingClientRect().left,
+                [b.top, b.left], document.documentElement.scrollWidth]"""
+    )
+    assert browser.execute_script(f"return {box}.scrollTop") > 0, "the table scrolls in its box"
+    assert abs(header - frame[0]) <= 2 and frame[0] == before, "the header row stays on top"
+    assert abs(first - frame[1]) <= 2, "the first column stays at the left"
+    assert page <= WIDTHS["phone"] + 1
+
+
+def test_filters_change_the_visible_rows(site: Path, browser) -> None:
+    _open(browser, site / "index.html", WIDTHS["desktop"])
+    shown = _visible_rows(browser)
+    oracles = browser.execute_script("return document.querySelectorAll('tr[data-oracle=\"1\"]').length")
+    assert oracles > 0
+    browser.find_element("css selector", "form.filters input[name='hide-oracles']").click()
+    assert _visible_rows(browser) == shown - oracles
+    names = (
+        "return [...document.querySelectorAll('tbody tr')].filter(r => !r.hidden)"
+        ".map(r => r.cells[0].textContent)"
+    )
+    assert not [n for n in browser.execute_script(names) if n.startswith(UNSAVED + " ")]
+    other = get_system(SYSTEMS[1]).title
+    hidden = (
+        "return [...document.querySelectorAll('th[data-system]')].filter(c => c.hidden)"
+        ".map(c => c.dataset.system)"
+    )
+    assert not browser.execute_script(hidden)
+    select = browser.find_element("css selector", "form.filters select[name='system']")
+    select.find_element("css selector", f"option[value='{get_system(SYSTEMS[0]).title}']").click()
+    assert set(browser.execute_script(hidden)) == {other}, "the other system's columns are hidden"
+    browser.find_element("css selector", "form.filters input[name='hide-oracles']").click()
+    assert _visible_rows(browser) == shown

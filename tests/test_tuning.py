@@ -24,7 +24,7 @@ from pidm_bench.systems import SYSTEM_NAMES, get_system
 from pidm_bench.tuning.budget import EpochMonitor, OverCap, cpu_limit
 from pidm_bench.tuning.study import run_study
 
-TUNED = ["pidm-dp", "csdi", "gru-ode", "esn"]
+TUNED = ["pidm-dp", "csdi", "gru-ode", "esn", "4dvar"]
 SYSTEM = get_system("lorenz63")
 # a space that trains the smoke PIDM-DP network in well under a second per trial
 TINY = {"lr": FloatRange(1e-4, 1e-2, log=True), "epochs": IntRange(1, 3), "steps": Choice([4, 8])}

@@ -22,6 +22,7 @@ import pytest
 from pydantic import ValidationError
 
 from pidm_bench.core.registry import method_names
+from pidm_bench.render import grading as g
 from pidm_bench.render import verdict as v
 from pidm_bench.render.ablation import ablation_label
 from pidm_bench.render.claims import TestSpec, load_claims, paper_tables, parse_claims
@@ -105,7 +106,7 @@ def _claims_data() -> dict:
 
 def test_the_claims_file_loads_and_every_claim_in_it_is_evaluated():
     claims = load_claims().claims
-    assert len(claims) == 14 and len({c.id for c in claims}) == 14
+    assert len(claims) == 29 and len({c.id for c in claims}) == 29
     # every kind of test a claim can name has its evidence function, and each is used
     kinds = {
         get_args(model)[0]
@@ -115,9 +116,12 @@ def test_the_claims_file_loads_and_every_claim_in_it_is_evaluated():
     judged = v.evaluate(EMPTY, EMPTY, {})
     assert [c.id for c in judged] == [c.id for c in claims]
     assert [c.claim for c in judged] == [c.text for c in claims]
-    # no records: every claim cannot be told, with the reason in place of the effect
-    assert {c.verdict for c in judged} == {v.UNKNOWN}
-    assert all(c.effect.startswith(v.MISSING_EFFECT) and c.reason for c in judged)
+    # no records: every claim is untestable, with the reason in place of the effect, except
+    # the one about the integrator, which is measured on the code itself
+    kinds = {c.id: c.test.kind for c in claims}
+    on_records = [c for c in judged if kinds[c.id] != "integrator_agreement"]
+    assert {c.verdict for c in on_records} == {g.UNTESTABLE} and len(on_records) == len(judged) - 1
+    assert all(c.effect.startswith(v.MISSING_EFFECT) and c.reason for c in on_records)
     rows = v.verdict_rows(EMPTY, EMPTY, {})
     assert len(rows) == len(claims) and all(len(r) == len(v.HEADERS) for r in rows)
 
@@ -126,10 +130,11 @@ def test_the_claims_name_built_in_methods_and_shipped_systems():
     names = set(method_names())
     for claim in load_claims().claims:
         t = claim.test.model_dump()
-        named = [t.get(k) for k in ("a", "b", "method", "compare", "also_against")]
-        named += list(t.get("candidates") or []) + (
+        named = [t.get(k) for k in ("a", "b", "method", "also_against")]
+        named += list(t.get("also_decisive") or []) + (
             t["against"] if isinstance(t.get("against"), list) else []
         )
+        named += t["compare"] if isinstance(t.get("compare"), list) else [t.get("compare")]
         named += [t["against"]] if isinstance(t.get("against"), str) else []
         assert {m for m in named if m} <= names, claim.id
 
@@ -221,57 +226,93 @@ def test_every_quote_stands_where_the_claim_says_in_the_paper():
 # --- the rule ladder ------------------------------------------------------------------------
 
 
-def _better(label="c", p=0.001) -> v.Contrast:
-    return v.Contrast(label, 0.5, 0.4, 0.6, p, "lower")
+def _better(label="c", p=0.001) -> g.Contrast:
+    return g.Contrast(label, 0.5, 0.4, 0.6, p, "lower")
 
 
 def test_a_difference_supports_only_when_significant_in_the_claimed_direction():
-    assert v.outcome(_better()) == v.SUPPORTS
-    assert v.outcome(v.Contrast("c", 2.0, 1.5, 2.5, 0.001, "higher")) == v.SUPPORTS
-    assert v.outcome(v.Contrast("c", 2.0, 1.5, 2.5, 0.001, "lower")) == v.CONTRADICTS  # the other way
-    assert v.outcome(v.Contrast("c", 1.0, 0.9, 1.1, 0.5, "lower")) == v.CONTRADICTS  # a tie: not shown
-    assert v.outcome(_better(p=ALPHA)) == v.CONTRADICTS  # the CI alone is not enough
-    assert v.outcome(_better(p=ALPHA * 0.99)) == v.SUPPORTS
-    assert v.outcome(_better(p=None)) == v.SUPPORTS  # judged by the CI alone where the claim says so
-    assert v.outcome(v.Contrast("c", np.nan, np.nan, np.nan, np.nan, "lower")) == v.CONTRADICTS
+    assert g.outcome(_better()) == g.SUPPORTS
+    assert g.outcome(g.Contrast("c", 2.0, 1.5, 2.5, 0.001, "higher")) == g.SUPPORTS
+    assert g.outcome(g.Contrast("c", 2.0, 1.5, 2.5, 0.001, "lower")) == g.CONTRADICTS  # the other way
+    assert g.outcome(g.Contrast("c", 1.0, 0.9, 1.1, 0.5, "lower")) == g.NULL  # a tie: no effect either way
+    assert g.outcome(_better(p=ALPHA)) == g.NULL  # the CI alone is not enough
+    assert g.outcome(_better(p=ALPHA * 0.99)) == g.SUPPORTS
+    assert g.outcome(_better(p=None)) == g.SUPPORTS  # judged by the CI alone where the claim says so
+    assert g.outcome(g.Contrast("c", 1.02, 0.96, 1.14, None, "lower")) == g.NULL  # a non-significant 1.02
+    assert g.outcome(g.Contrast("c", np.nan, np.nan, np.nan, np.nan, "lower")) == g.NULL
+    # significant, the ratio of means below 1 but the median difference above 0 (heavy tails)
+    assert g.outcome(g.Contrast("c", 0.8, 0.6, 1.1, 0.001, "lower", median_shift=0.2)) == g.NULL
+    assert g.outcome(g.Contrast("c", 0.8, 0.6, 1.1, 0.001, "lower", median_shift=-0.2)) == g.SUPPORTS
 
 
 def test_a_match_and_a_bound_have_three_outcomes():
-    assert v.outcome(v.Band("m", 1.0, 0.9, 1.1, 0.25)) == v.SUPPORTS
-    assert v.outcome(v.Band("m", 0.6, 0.5, 0.7, 0.25)) == v.CONTRADICTS  # below the truth
-    assert v.outcome(v.Band("m", 1.6, 1.5, 1.7, 0.25)) == v.CONTRADICTS  # above it
-    assert v.outcome(v.Band("m", 1.2, 0.9, 1.6, 0.25)) == v.UNDECIDED
-    assert v.outcome(v.Bound("b", 3.0, 2.0, 4.0, 5.0, "below")) == v.SUPPORTS
-    assert v.outcome(v.Bound("b", 6.0, 5.0, 7.0, 5.0, "below")) == v.CONTRADICTS
-    assert v.outcome(v.Bound("b", 5.0, 4.0, 6.0, 5.0, "below")) == v.UNDECIDED
-    assert v.outcome(v.Bound.point("b", 5.0, 5.0, "at_most")) == v.SUPPORTS
-    assert v.outcome(v.Bound.point("b", 5.0, 5.0, "at_least")) == v.SUPPORTS
-    assert v.outcome(v.Bound.point("b", 4.0, 5.0, "at_least")) == v.CONTRADICTS
-    assert v.outcome(v.Bound.point("b", 6.0, 5.0, "at_most", refutes=False)) == v.UNDECIDED
+    assert g.outcome(g.Band("m", 1.0, 0.9, 1.1, 0.25)) == g.SUPPORTS
+    assert g.outcome(g.Band("m", 0.6, 0.5, 0.7, 0.25)) == g.CONTRADICTS  # below the truth
+    assert g.outcome(g.Band("m", 1.6, 1.5, 1.7, 0.25)) == g.CONTRADICTS  # above it
+    assert g.outcome(g.Band("m", 1.2, 0.9, 1.6, 0.25)) == g.NULL
+    assert g.outcome(g.Bound("b", 3.0, 2.0, 4.0, 5.0, "below")) == g.SUPPORTS
+    assert g.outcome(g.Bound("b", 6.0, 5.0, 7.0, 5.0, "below")) == g.CONTRADICTS
+    assert g.outcome(g.Bound("b", 5.0, 4.0, 6.0, 5.0, "below")) == g.NULL
+    assert g.outcome(g.Bound.point("b", 5.0, 5.0, "at_most")) == g.SUPPORTS
+    assert g.outcome(g.Bound.point("b", 5.0, 5.0, "at_least")) == g.SUPPORTS
+    assert g.outcome(g.Bound.point("b", 4.0, 5.0, "at_least")) == g.CONTRADICTS
+    assert g.outcome(g.Bound.point("b", 6.0, 5.0, "at_most", refutes=False)) == g.OPEN
+
+
+def test_a_published_size_grades_a_supported_claim():
+    assert g.size(g.Magnitude("m", 3.0, 2.5, 3.5, 3.2, "higher")) == g.HOLDS
+    assert g.size(g.Magnitude("m", 6.0, 5.0, 7.0, 3.2, "higher")) == g.STRONGER
+    assert g.size(g.Magnitude("m", 1.5, 1.2, 1.8, 3.2, "higher")) == g.SMALLER
+    assert g.size(g.Magnitude("m", 2.8, 2.1, 3.8, 5.3, "lower")) == g.STRONGER  # a smaller error
+    assert g.size(g.Magnitude("m", 6, 6, 6, 13, None)) == g.SMALLER
+    assert g.size(g.Magnitude("m", 20, 20, 20, 13, None)) == g.LARGER
 
 
 def test_the_ladder_takes_the_first_rung_that_applies():
-    ok, tie = _better("RF id"), v.Band("H5D id", 1.2, 0.9, 1.6, 0.25)
-    worse = v.Contrast("L63 id", 2.0, 1.5, 2.5, 0.001, "lower")
-    inside, outside = v.Contains(0.5, 0.4, 0.6, "RF id"), v.Contains(3.2, 0.4, 0.6, "RF id")
-    # 1. missing: none, or fewer than the claim needs
-    assert v.decide(v.Evidence(2)).label == v.UNKNOWN
-    d = v.decide(v.Evidence(2, (ok,), missing="no paired records"))
-    assert d.label == v.UNKNOWN and d.reason == "no paired records: 1 of 2 conditions to decide on"
-    # 2. a contradiction, whatever else
-    d = v.decide(v.Evidence(3, (ok, tie, worse), outside))
-    assert d.label == v.FAILS and d.reason == "contradicted on 1 of 3 conditions: L63 id"
-    # 3. a published number outside the CI, before an undecided unit
-    d = v.decide(v.Evidence(2, (ok, tie), outside))
-    assert d.label == v.FAILS and "published 3.2 lies outside RF id [0.40, 0.60]" in d.reason
-    # 4. undecided
-    d = v.decide(v.Evidence(2, (ok, tie), inside))
-    assert d.label == v.UNKNOWN and d.reason == "undecided on 1 of 2 conditions: H5D id"
-    # 5. holds
-    assert v.decide(v.Evidence(1, (ok,), inside)) == v.Decision(
-        v.HOLDS, "shown on all 1 conditions, its CI containing the published 0.5"
+    ok, tie = _better("RF id"), g.Band("H5D id", 1.2, 0.9, 1.6, 0.25)
+    worse = g.Contrast("L63 id", 2.0, 1.5, 2.5, 0.001, "lower")
+    inside, outside = (
+        g.Magnitude("m", 0.5, 0.4, 0.6, 0.5, "higher"),
+        g.Magnitude("m", 0.5, 0.4, 0.6, 3.2, "higher"),
     )
-    assert v.decide(v.Evidence(2, (ok, ok))).label == v.HOLDS
+    hardware = g.Bound.point("s", 6.0, 3.0, "at_most", refutes=False)
+    # R1: none, or fewer than the claim needs
+    assert g.decide(g.Evidence(2)).label == g.UNTESTABLE
+    d = g.decide(g.Evidence(2, (ok,), missing="no paired records"))
+    assert (d.label, d.rule, d.reason) == (
+        g.UNTESTABLE,
+        "R1",
+        "no paired records: 1 of 2 conditions measured",
+    )
+    # R2: a contradiction, whatever else; for a premise it reads "premise false"
+    d = g.decide(g.Evidence(3, (ok, tie, worse), outside))
+    assert (d.label, d.rule) == (g.CONTRADICTED, "R2") and d.reason.endswith("1 of 3 conditions: L63 id")
+    assert g.decide(g.Evidence(1, (worse,)), premise=True).label == g.PREMISE_FALSE
+    # R3: measurable only on other hardware
+    assert g.decide(g.Evidence(2, (ok, hardware))).rule == "R3"
+    # R4: no detectable effect on a unit the claim needs
+    d = g.decide(g.Evidence(2, (ok, tie), inside))
+    assert (d.label, d.rule) == (g.NO_EFFECT, "R4") and d.reason.endswith("1 of 2 conditions: H5D id")
+    # ... or a claimed count not reached
+    d = g.decide(g.Evidence(3, (ok, ok, tie), required=3))
+    assert d.label == g.SMALLER and "supported on 2 of 3" in d.reason
+    assert g.decide(g.Evidence(2, (tie, tie), required=2)).label == g.NO_EFFECT
+    # R5: supported, but on false premises
+    d = g.decide(g.Evidence(1, (ok,)), false_premises=("x-is-stiff",))
+    assert (d.label, d.rule) == (g.PREMISE_FALSE, "R5") and "x-is-stiff" in d.reason
+    # R6: the size
+    assert g.decide(g.Evidence(1, (ok,), outside)).label == g.SMALLER
+    assert g.decide(g.Evidence(1, (ok,), inside)) == g.Decision(
+        g.HOLDS, "R6", "supported on 1 of 1 conditions; the published 0.5 lies inside m [0.4, 0.6]"
+    )
+    # R7
+    assert g.decide(g.Evidence(2, (ok, ok))) == g.Decision(g.HOLDS, "R7", "supported on all 2 conditions")
+
+
+def test_the_rule_is_stated_once_with_every_rung_and_category():
+    text = " ".join(g.rule_notes())
+    assert all(f"{rung} " in text for rung, _ in g.RULES)
+    assert all(category in text for category in g.CATEGORIES)
 
 
 def test_a_clearly_better_method_is_better_and_a_tie_is_a_tie():
@@ -293,38 +334,41 @@ def test_the_stiff_and_hyperchaotic_claim_needs_every_condition():
     claim = _judge(
         "outperforms-enkf-stiff-hyperchaotic", _frame({"pidm-dp": better, "enkf": enkf, "enkf-aug": enkf})
     )
-    assert claim.verdict == v.HOLDS and "against enkf-aug (the code's EnKF): better on 4" in claim.test
+    assert claim.verdict == g.HOLDS and "against enkf-aug (the code's EnKF): better on 4" in claim.test
     worse = dict(better)
     worse[STIFF_HYPER[0]] = 2.0 * enkf[STIFF_HYPER[0]]
     claim = _judge(
         "outperforms-enkf-stiff-hyperchaotic", _frame({"pidm-dp": worse, "enkf": enkf, "enkf-aug": enkf})
     )
-    assert claim.verdict == v.FAILS and "worse on 1" in claim.effect
+    assert claim.verdict == g.CONTRADICTED and "worse on 1" in claim.effect
     missing = {c: x for c, x in better.items() if c != STIFF_HYPER[0]}
     claim = _judge("outperforms-enkf-stiff-hyperchaotic", _frame({"pidm-dp": missing, "enkf": enkf}))
-    assert claim.verdict == v.UNKNOWN and "3 of 4" in claim.reason
+    assert claim.verdict == g.UNTESTABLE and "3 of 4" in claim.reason
 
 
 def test_the_enkf_leads_on_the_smooth_systems_or_not():
     pidm = _each(SMOOTH, 1.0)
     assert (
         _judge("enkf-ahead-on-smooth-systems", _frame({"enkf": _scaled(pidm, 0.5), "pidm-dp": pidm})).verdict
-        == v.HOLDS
+        == g.HOLDS
     )
     claim = _judge("enkf-ahead-on-smooth-systems", _frame({"enkf": _scaled(pidm, 2.0), "pidm-dp": pidm}))
-    assert claim.verdict == v.FAILS and claim.effect.endswith("enkf better on 0, worse on 6, tied on 0 of 6")
+    assert claim.verdict == g.CONTRADICTED and claim.effect.endswith(
+        "enkf better on 0, worse on 6, tied on 0 of 6"
+    )
 
 
 def test_the_physics_constraint_is_necessary_where_it_helps_on_rf_and_hyper5d():
     pure = _each(ALL, 1.0)
     helps = {c: x * (0.5 if c in STIFF_HYPER else 1.0) for c, x in pure.items()}
     claim = _judge("physics-constraint-necessary", _frame({"pidm-dp": helps, "pure-ai": pure}))
-    assert claim.verdict == v.HOLDS
+    assert claim.verdict == g.HOLDS
     # the 10 conditions are only counted: better on the 4, tied (identical) on the other 6
     assert "on all 10 conditions pidm-dp is better on 4, worse on 0, tied on 6 of 10" in claim.test
     tie = {c: x * _jitter(seed=i) for i, (c, x) in enumerate(pure.items())}
     assert (
-        _judge("physics-constraint-necessary", _frame({"pidm-dp": tie, "pure-ai": pure})).verdict == v.FAILS
+        _judge("physics-constraint-necessary", _frame({"pidm-dp": tie, "pure-ai": pure})).verdict
+        == g.NO_EFFECT
     )
 
 
@@ -333,28 +377,30 @@ def test_a_published_factor_must_lie_in_the_ratio_ci():
     pidm = _noise(0.1)
     frame = _frame({"enkf": {rf: 3.2 * pidm * _jitter()}, "pidm-dp": {rf: pidm}})
     claim = _judge("rf-ood-factor-over-enkf", frame)
-    assert claim.verdict == v.HOLDS and "contains 3.2" in claim.test and "Wilcoxon p = " in claim.effect
+    assert claim.verdict == g.HOLDS and "published 3.2" in claim.test and "Wilcoxon p = " in claim.effect
     frame = _frame({"enkf": {rf: 1.5 * pidm * _jitter()}, "pidm-dp": {rf: pidm}})
     claim = _judge("rf-ood-factor-over-enkf", frame)
-    assert claim.verdict == v.FAILS and "published 3.2 lies outside" in claim.reason
+    assert claim.verdict == g.SMALLER and "published 3.2 lies outside" in claim.reason
+    frame = _frame({"enkf": {rf: 8.0 * pidm * _jitter()}, "pidm-dp": {rf: pidm}})
+    assert _judge("rf-ood-factor-over-enkf", frame).verdict == g.STRONGER
     frame = _frame({"enkf": {rf: 0.5 * pidm}, "pidm-dp": {rf: pidm}})  # the EnKF better
-    assert _judge("rf-ood-factor-over-enkf", frame).verdict == v.FAILS
-    assert _judge("rf-ood-factor-over-enkf", _frame({"pidm-dp": {rf: pidm}})).verdict == v.UNKNOWN
+    assert _judge("rf-ood-factor-over-enkf", frame).verdict == g.CONTRADICTED
+    assert _judge("rf-ood-factor-over-enkf", _frame({"pidm-dp": {rf: pidm}})).verdict == g.UNTESTABLE
 
 
 def test_up_to_15x_needs_every_condition_and_the_largest_ratio_at_the_published_factor():
     pidm = _each(ALL, 1.0)
     prior = {c: x * (15.4 * _jitter(seed=5) if c == ("hyper5d", "id") else 2.0) for c, x in pidm.items()}
     claim = _judge("up-to-15x-over-unconstrained-diffusion", _frame({"ddpm-prior": prior, "pidm-dp": pidm}))
-    assert claim.verdict == v.HOLDS and claim.effect.startswith("largest H5D id ")
+    assert claim.verdict == g.HOLDS and claim.effect.startswith("largest Hyper5D (5D) ID ")
     assert claim.effect.endswith("pidm-dp better on 10 of 10 conditions")
     small = {c: 2.0 * x for c, x in pidm.items()}  # better everywhere, but only 2x
     claim = _judge("up-to-15x-over-unconstrained-diffusion", _frame({"ddpm-prior": small, "pidm-dp": pidm}))
-    assert claim.verdict == v.FAILS and "published 15.4" in claim.reason
+    assert claim.verdict == g.SMALLER and "published 15.4" in claim.reason
     worse = dict(prior)
     worse[("lorenz63", "id")] = 0.5 * pidm[("lorenz63", "id")]
     claim = _judge("up-to-15x-over-unconstrained-diffusion", _frame({"ddpm-prior": worse, "pidm-dp": pidm}))
-    assert claim.verdict == v.FAILS and "contradicted on 1 of 10" in claim.reason
+    assert claim.verdict == g.CONTRADICTED and "against the claim on 1 of 10" in claim.reason
 
 
 def _ablation(factor: dict[float, float], n: int = 5) -> pd.DataFrame:
@@ -369,16 +415,21 @@ def test_any_positive_physics_weight_helps_or_one_does_not():
     claim = _judge(
         "any-positive-physics-weight-helps", ablation=_ablation({0.5: 0.3, 1.0: 0.3, 2.0: 0.3, 5.0: 0.3})
     )
-    assert claim.verdict == v.HOLDS and claim.effect.startswith(
+    assert claim.verdict == g.HOLDS and claim.effect.startswith(
         "lower at 20 of 20 (system, lambda) points, CI below 1 at 20"
     )
     claim = _judge(
         "any-positive-physics-weight-helps", ablation=_ablation({0.5: 0.3, 1.0: 0.3, 2.0: 3.0, 5.0: 0.3})
     )
-    assert claim.verdict == v.FAILS and "lambda = 2: 3." in claim.effect
+    assert claim.verdict == g.CONTRADICTED and "lambda = 2: 3." in claim.effect
+    # a ratio just above 1 that the CI does not separate from 1 is no effect, not a contradiction
+    claim = _judge(
+        "any-positive-physics-weight-helps", ablation=_ablation({0.5: 0.3, 1.0: 0.3, 2.0: 1.02, 5.0: 0.3})
+    )
+    assert claim.verdict == g.NO_EFFECT and claim.reason.endswith("lambda = 2")
     # a partial sweep cannot decide the claim about every weight
     partial = _judge("any-positive-physics-weight-helps", ablation=_ablation({0.5: 0.3}))
-    assert partial.verdict == v.UNKNOWN and "5 of 20" in partial.reason
+    assert partial.verdict == g.UNTESTABLE and "5 of 20" in partial.reason
 
 
 def _sysid(mape: float, floor: float = 14.0) -> pd.DataFrame:
@@ -395,69 +446,105 @@ def _sysid(mape: float, floor: float = 14.0) -> pd.DataFrame:
 
 def test_the_rayleigh_number_at_the_published_mape_or_not():
     claim = _judge("rayleigh-number-identified", _sysid(5.3))
-    assert claim.verdict == v.HOLDS and "midpoint floor (14.0%) and enkf-aug (1.2%)" in claim.test
-    assert _judge("rayleigh-number-identified", _sysid(2.0)).verdict == v.FAILS  # better than the paper's
-    claim = _judge("rayleigh-number-identified", _sysid(20.0))  # above the floor: uninformative
-    assert claim.verdict == v.FAILS and "contradicted" in claim.reason
+    assert claim.verdict == g.HOLDS and "midpoint floor (14.0%) and enkf-aug (1.2%)" in claim.test
+    assert _judge("rayleigh-number-identified", _sysid(2.0)).verdict == g.STRONGER  # better than the paper's
+    assert _judge("rayleigh-number-identified", _sysid(9.0)).verdict == g.SMALLER  # below the floor, not 5.3
+    claim = _judge("rayleigh-number-identified", _sysid(20.0))  # worse than the floor
+    assert claim.verdict == g.CONTRADICTED and "midpoint floor" in claim.reason
 
 
 def _mle(method: str, factor: float, truth: float = 0.5, conditions=ALL) -> pd.DataFrame:
     rec = {c: truth * factor * _jitter(seed=i) for i, c in enumerate(conditions)}
     exact = {c: np.full(30, truth) for c in conditions}
-    other = {c: np.full(30, truth) for c in conditions}
+    interp = {c: truth * 0.7 * _jitter(seed=20 + i) for i, c in enumerate(conditions)}
     return _frame(
-        {method: _each(conditions, 1.0), "enkf": _each(conditions, 1.0)},
+        {method: _each(conditions, 1.0), "linear-interp": _each(conditions, 1.0)},
         **{
-            "m.mle_reconstruction": {method: rec, "enkf": other},
-            "m.mle_truth": {method: exact, "enkf": exact},
+            "m.mle_reconstruction": {method: rec, "linear-interp": interp},
+            "m.mle_truth": {method: exact, "linear-interp": exact},
         },
     )
 
 
+def _chaotic_cards(chaotic: int = 30) -> dict[str, DynamicsCard]:
+    """Cards whose test trials 0 .. chaotic-1 are chaotic by the spectrum, the rest periodic."""
+    stiff = StiffnessEntry.model_construct(radius_max=1.0, ratio_median=1.0, radius_median=1.0, ratio_max=1.0)
+    trials = [
+        TrialEntry.model_construct(trial=i, label="chaotic" if i < chaotic else "periodic", stiffness=stiff)
+        for i in range(30)
+    ]
+    split = SplitEntry.model_construct(label_counts={}, trials=trials)
+    return {s: DynamicsCard.model_construct(splits={"id": split, "ood": split}) for s in SYSTEM_NAMES}
+
+
 def test_the_lyapunov_exponent_is_preserved_or_not():
-    claim = _judge("lyapunov-exponent-preserved", _mle("pidm-dp", 1.0))
-    assert (
-        claim.verdict == v.HOLDS and "on the 10 conditions whose truth is chaotic (MLE > 0.05)" in claim.test
+    cards = _chaotic_cards()
+    claim = _judge("lyapunov-exponent-preserved", _mle("pidm-dp", 1.0), cards=cards)
+    assert claim.verdict == g.HOLDS and "on the 10 conditions with at least 5" in claim.test
+    assert "linear-interp 0.7" in claim.effect  # the reference beside every condition
+    claim = _judge("lyapunov-exponent-preserved", _mle("pidm-dp", 0.5), cards=cards)
+    assert claim.verdict == g.CONTRADICTED
+    assert claim.effect.endswith(
+        "within the margin on 0, below the truth on 10, above it on 0, undecided on 0"
     )
-    claim = _judge("lyapunov-exponent-preserved", _mle("pidm-dp", 0.5))
-    assert claim.verdict == v.FAILS and claim.effect.endswith("within the margin on 0, below the truth on 10")
-    claim = _judge("lyapunov-exponent-preserved", _mle("pidm-dp", 2.0))
-    assert claim.verdict == v.FAILS and claim.effect.endswith("below the truth on 0, above it on 10")
-    # a truth that is not chaotic is not a condition of the claim
-    quiet = _mle("pidm-dp", 0.5, truth=0.01)
-    assert _judge("lyapunov-exponent-preserved", quiet).verdict == v.UNKNOWN
+    claim = _judge("lyapunov-exponent-preserved", _mle("pidm-dp", 2.0), cards=cards)
+    assert claim.effect.endswith("below the truth on 0, above it on 10, undecided on 0")
+    # conditions without enough spectrum-chaotic trials are left out, and said so
+    claim = _judge("lyapunov-exponent-preserved", _mle("pidm-dp", 1.0), cards=_chaotic_cards(chaotic=4))
+    assert claim.verdict == g.UNTESTABLE and "Lorenz (3D) ID (4 chaotic trials)" in claim.test
+    assert _judge("lyapunov-exponent-preserved", _mle("pidm-dp", 1.0)).verdict == g.UNTESTABLE  # no cards
+
+
+def test_only_the_spectrum_chaotic_trials_count():
+    frame = _mle("pidm-dp", 1.0)
+    # ruin the reconstruction's exponent on the periodic trials 10..29: it must not matter
+    ours = frame.method == "pidm-dp"
+    frame.loc[ours & (frame.trial < 10), "m.mle_reconstruction"] = 0.5 * (1 + 0.01 * frame.trial)
+    frame.loc[ours & (frame.trial >= 10), "m.mle_reconstruction"] = 0.0
+    claim = _judge("lyapunov-exponent-preserved", frame, cards=_chaotic_cards(chaotic=10))
+    assert claim.verdict == g.HOLDS and "(n = 10)" in claim.effect
 
 
 def test_the_unconstrained_model_collapses_or_not():
-    claim = _judge("unconstrained-lyapunov-collapse", _mle("ddpm-prior", 0.1))
-    assert claim.verdict == v.HOLDS and claim.effect.endswith("collapsed on 10 of 10")
-    claim = _judge("unconstrained-lyapunov-collapse", _mle("ddpm-prior", 1.0))
-    assert claim.verdict == v.FAILS and claim.effect.endswith("collapsed on 0 of 10")
-    # the method missing where the truth is chaotic: cannot tell
+    cards = _chaotic_cards()
+    claim = _judge("unconstrained-lyapunov-collapse", _mle("ddpm-prior", 0.1), cards=cards)
+    assert claim.verdict == g.HOLDS and claim.effect.endswith("collapsed on 10 of 10")
+    claim = _judge("unconstrained-lyapunov-collapse", _mle("ddpm-prior", 1.0), cards=cards)
+    assert claim.verdict == g.CONTRADICTED and claim.effect.endswith("collapsed on 0 of 10")
+    # the method missing on a condition: fewer conditions measured, but those it has decide
     frame = _mle("ddpm-prior", 0.1)
     frame = frame[~((frame.method == "ddpm-prior") & (frame.system == "lorenz63"))]
-    assert _judge("unconstrained-lyapunov-collapse", frame).verdict == v.UNKNOWN
+    assert _judge("unconstrained-lyapunov-collapse", frame, cards=cards).effect.endswith(
+        "collapsed on 8 of 8"
+    )
 
 
 def test_pidm_dp_against_the_strongest_learned_baseline_on_each_condition():
     gru = _each(ALL, 1.0)
     learned = {"gru-ode": gru, "csdi": _scaled(gru, 50.0), "esn": _scaled(gru, 30.0)}
     claim = _judge("lowest-rmse-against-learned-baselines", _frame({"pidm-dp": _scaled(gru, 0.5), **learned}))
-    assert claim.verdict == v.HOLDS and claim.effect.startswith(
-        "significantly lower on 10 of 10: L63 id vs gru-ode 0.50"
+    assert claim.verdict == g.HOLDS and claim.effect.startswith(
+        "significantly lower on 10 of 10: Lorenz (3D) ID vs gru-ode 0.50"
     )
     claim = _judge("lowest-rmse-against-learned-baselines", _frame({"pidm-dp": _scaled(gru, 2.0), **learned}))
-    assert claim.verdict == v.FAILS and claim.effect.startswith("significantly lower on 0 of 10")
+    assert claim.verdict == g.CONTRADICTED and claim.effect.startswith("significantly lower on 0 of 10")
 
 
 def test_pidm_dp_against_the_strongest_baseline_without_the_parameters():
     enks = _each(ALL, 1.0)
     others = {"enks-aug": enks, "enkf-aug": _scaled(enks, 3.0)}
     claim = _judge("alternative-to-ensemble-assimilation", _frame({"pidm-dp": _scaled(enks, 0.5), **others}))
-    assert claim.verdict == v.HOLDS and "pidm-dp / enks-aug (the strongest" in claim.test
-    # better than the augmented filter, worse than the stronger smoother: does not hold
+    assert claim.verdict == g.HOLDS and "Lorenz (3D) ID vs enks-aug 0.50" in claim.effect
+    # the strongest is chosen per condition: enkf-aug where it is the better one
+    mixed = {
+        "enks-aug": enks,
+        "enkf-aug": {c: x * (0.5 if c[0] == "lorenz96" else 3.0) for c, x in enks.items()},
+    }
+    claim = _judge("alternative-to-ensemble-assimilation", _frame({"pidm-dp": _scaled(enks, 0.5), **mixed}))
+    assert "Lorenz-96 (20D) ID vs enkf-aug" in claim.effect and "Lorenz (3D) ID vs enks-aug" in claim.effect
+    # better than the augmented filter, worse than the stronger smoother: contradicted
     claim = _judge("alternative-to-ensemble-assimilation", _frame({"pidm-dp": _scaled(enks, 2.0), **others}))
-    assert claim.verdict == v.FAILS and claim.effect.endswith(
+    assert claim.verdict == g.CONTRADICTED and claim.effect.endswith(
         "pidm-dp better on 0, worse on 10, tied on 0 of 10"
     )
 
@@ -466,25 +553,28 @@ def _card(n_positive: int | None, labels: dict[str, int], radius: float = 12.0) 
     stiff = StiffnessEntry.model_construct(
         radius_max=radius, ratio_median=3.7, radius_median=1.0, ratio_max=9.0
     )
+    label = "hyperchaotic" if (n_positive or 0) > 1 else "chaotic" if n_positive else "periodic"
     split = SplitEntry.model_construct(
         label_counts={"hyperchaotic": 0, "chaotic": 0, "periodic": 0, **labels},
-        trials=[TrialEntry.model_construct(stiffness=stiff)],
+        trials=[TrialEntry.model_construct(trial=0, label=label, stiffness=stiff)],
     )
-    canonical = CanonicalEntry.model_construct(n_positive=n_positive, exponents=[0.3, 0.1, -0.001, None])
+    canonical = CanonicalEntry.model_construct(
+        n_positive=n_positive, label=label, exponents=[0.3, 0.1, -0.001, None]
+    )
     return DynamicsCard.model_construct(canonical=canonical, splits={"id": split, "ood": split})
 
 
 def test_the_hyperchaotic_premise_is_read_from_the_spectrum():
     periodic = {"hyper5d": _card(0, {"periodic": 30})}
     claim = _judge("hyper5d-is-hyperchaotic", cards=periodic)
-    assert claim.verdict == v.FAILS and claim.effect.startswith("canonical: 0 positive exponents")
+    assert claim.verdict == g.PREMISE_FALSE and claim.effect.startswith("canonical: 0 positive exponents")
     hyper = {"hyper5d": _card(2, {"hyperchaotic": 30})}
     claim = _judge("hyper5d-is-hyperchaotic", cards=hyper)
-    assert claim.verdict == v.HOLDS and claim.effect.endswith("id: hyperchaotic 30; ood: hyperchaotic 30")
-    assert _judge("hyper5d-is-hyperchaotic").verdict == v.UNKNOWN
+    assert claim.verdict == g.HOLDS and claim.effect.endswith("id: hyperchaotic 30; ood: hyperchaotic 30")
+    assert _judge("hyper5d-is-hyperchaotic").verdict == g.UNTESTABLE
     assert (
         _judge("hyper5d-is-hyperchaotic", cards={"hyper5d": _card(None, {"periodic": 30})}).verdict
-        == v.UNKNOWN
+        == g.UNTESTABLE
     )
 
 
@@ -492,11 +582,11 @@ def test_the_stiffness_premise_is_read_from_the_jacobian():
     claim = _judge(
         "rabinovich-fabrikant-is-stiff", cards={"rabinovich_fabrikant": _card(1, {}, radius=1500.0)}
     )
-    assert claim.verdict == v.HOLDS and claim.effect.startswith("largest eigenvalue modulus 1500.0")
+    assert claim.verdict == g.HOLDS and claim.effect.startswith("largest eigenvalue modulus 1500.0")
     claim = _judge("rabinovich-fabrikant-is-stiff", cards={"rabinovich_fabrikant": _card(1, {}, radius=12.0)})
-    assert claim.verdict == v.FAILS and "median stiffness ratio 3.7" in claim.effect
+    assert claim.verdict == g.PREMISE_FALSE and "median stiffness ratio 3.7" in claim.effect
     no_card = _judge("rabinovich-fabrikant-is-stiff")
-    assert no_card.verdict == v.UNKNOWN and "has not been rendered" in no_card.effect
+    assert no_card.verdict == g.UNTESTABLE and "has not been rendered" in no_card.effect
 
 
 def _timed(pidm: float, enkf: float) -> pd.DataFrame:
@@ -508,14 +598,14 @@ def _timed(pidm: float, enkf: float) -> pd.DataFrame:
 
 
 def test_the_speed_estimate_is_confirmed_refuted_or_left_open():
-    assert _judge("strided-sampler-speed", _timed(2.0, 0.5)).verdict == v.HOLDS
+    assert _judge("strided-sampler-speed", _timed(2.0, 0.5)).verdict == g.HOLDS
     claim = _judge("strided-sampler-speed", _timed(1.11, 0.039))
     assert (
-        claim.verdict == v.FAILS
+        claim.verdict == g.CONTRADICTED
         and claim.effect == "pidm-dp 1.11 s, enkf 0.039 s per trajectory: 28x the EnKF's time"
     )
     # slower than 3 s on our CPU but within 10x of the EnKF: the GPU estimate is not refuted
-    assert _judge("strided-sampler-speed", _timed(5.0, 1.0)).verdict == v.UNKNOWN
+    assert _judge("strided-sampler-speed", _timed(5.0, 1.0)).verdict == g.UNTESTABLE
 
 
 def test_agreement_with_a_published_number_needs_equivalence_not_a_large_p():
@@ -523,6 +613,207 @@ def test_agreement_with_a_published_number_needs_equivalence_not_a_large_p():
     assert agreement(ours, 4.28, 0.2, 30)[2] == "agrees"
     wide = pd.Series({"rmse_mean": 4.3, "rmse_std": 3.0, "n": 30})
     assert agreement(wide, 4.28, 3.0, 10)[2] == "cannot tell"  # the Welch p is large, yet no agreement
+    # equivalent within the margin, yet the CI excludes 1: a small real difference, said so
+    close = pd.Series({"rmse_mean": 4.6, "rmse_std": 0.2, "n": 30})
+    assert agreement(close, 4.28, 0.2, 30)[2] == "within 25%, differs"
     far = pd.Series({"rmse_mean": 8.0, "rmse_std": 0.3, "n": 30})
     assert agreement(far, 4.28, 0.2, 30)[2] == "differs"
     assert agreement(None, 4.28, 0.2, 30)[2] == "cannot tell"
+    assert agreement(ours, 4.28, 0.2, 30)[1] == "< 0.001"  # a p-value is never printed as 0
+
+
+# --- the claims added for the graded verdict (issue 26) ----------------------------------------
+
+
+def test_a_claimed_tie_holds_only_by_equivalence():
+    h5d = [("hyper5d", "id"), ("hyper5d", "ood")]
+    enkf = _each(h5d, 1.0)
+    same = {c: x * (1 + 0.01 * _jitter(seed=i)) for i, (c, x) in enumerate(enkf.items())}
+    assert _judge("hyper5d-enkf-not-significant", _frame({"pidm-dp": same, "enkf": enkf})).verdict == g.HOLDS
+    # a noisy tie (wide CI across 1) is not shown equal; a clear difference contradicts
+    wide = [np.random.default_rng(40 + i).lognormal(0, 1, 30) for i in range(2)]
+    # the same mean RMSE, trial by trial far apart: the ratio is 1 and its CI wide
+    noisy = {c: x * w * x.sum() / (x * w).sum() for (c, x), w in zip(enkf.items(), wide, strict=True)}
+    assert (
+        _judge("hyper5d-enkf-not-significant", _frame({"pidm-dp": noisy, "enkf": enkf})).verdict
+        == g.NO_EFFECT
+    )
+    claim = _judge("hyper5d-enkf-not-significant", _frame({"pidm-dp": _scaled(enkf, 2.0), "enkf": enkf}))
+    assert claim.verdict == g.CONTRADICTED
+
+
+def test_the_count_of_significant_tests_against_the_state_of_the_art():
+    pidm = _each(ALL, 1.0)
+    rivals = {m: _scaled(pidm, 2.0) for m in ("csdi", "gru-ode", "esn")}
+    claim = _judge("soa-29-of-30-wilcoxon-significant", _frame({"pidm-dp": pidm, **rivals}))
+    assert claim.verdict == g.HOLDS and claim.effect.startswith("significant in pidm-dp's favour on 30 of 30")
+    # 28 of 30 in favour and 2 ties: fewer than the paper's 29
+    tied = dict(rivals)
+    tied["gru-ode"] = {c: x * (_jitter(seed=9) if c[0] == "lorenz63" else 2.0) for c, x in pidm.items()}
+    claim = _judge("soa-29-of-30-wilcoxon-significant", _frame({"pidm-dp": pidm, **tied}))
+    assert (
+        claim.verdict == g.SMALLER and "Lorenz (3D) ID vs gru-ode, Lorenz (3D) OOD vs gru-ode" in claim.effect
+    )
+    worse = dict(rivals)
+    worse["esn"] = _scaled(pidm, 0.5)
+    assert (
+        _judge("soa-29-of-30-wilcoxon-significant", _frame({"pidm-dp": pidm, **worse})).verdict
+        == g.CONTRADICTED
+    )
+
+
+def test_gru_ode_against_csdi_and_esn_both_decide():
+    gru = _each(ALL, 1.0)
+    claim = _judge(
+        "gru-ode-stronger-than-csdi-and-esn",
+        _frame({"gru-ode": gru, "csdi": _scaled(gru, 2.0), "esn": _scaled(gru, 2.0)}),
+    )
+    assert claim.verdict == g.HOLDS and "of 20" in claim.effect
+    claim = _judge(
+        "gru-ode-stronger-than-csdi-and-esn",
+        _frame({"gru-ode": gru, "csdi": _scaled(gru, 2.0), "esn": _scaled(gru, 0.5)}),
+    )
+    assert claim.verdict == g.CONTRADICTED and "vs esn" in claim.reason
+
+
+def _guided(skips: dict[str, float]) -> pd.DataFrame:
+    conditions = [(s, "id") for s in SYSTEM_NAMES]
+    counts = {(s, "id"): np.full(30, skips.get(s, 0.0)) for s in SYSTEM_NAMES}
+    return _frame(
+        {"pidm-dp": _each(conditions, 1.0)},
+        **{"d.guidance_skipped_nonfinite": {"pidm-dp": counts}, "d.guidance_phy_cutoff": {"pidm-dp": counts}},
+    )
+
+
+def test_gradient_explosions_under_the_schedule_are_read_from_the_records():
+    claim = _judge("linear-schedule-prevents-gradient-explosions", _guided({}))
+    assert claim.verdict == g.HOLDS
+    claim = _judge("linear-schedule-prevents-gradient-explosions", _guided({"rabinovich_fabrikant": 32.0}))
+    assert claim.verdict == g.CONTRADICTED and claim.reason.endswith("Rabinovich-Fabrikant (3D)")
+
+
+def test_the_integrator_agreement_is_measured_on_the_code(monkeypatch):
+    claim = _judge("dp-rk45-error-below-1e-14")
+    assert claim.verdict == g.HOLDS and "relative" in claim.effect
+    from pidm_bench.science import integrators
+
+    real = integrators.dp5_step
+    monkeypatch.setattr(integrators, "dp5_step", lambda f, x, p, h: real(f, x, p, h) * (1 + 1e-12))
+    assert _judge("dp-rk45-error-below-1e-14").verdict == g.CONTRADICTED
+
+
+def test_the_ablation_is_robust_between_half_and_twice_the_weight_or_not():
+    flat = _ablation({0.5: 1.0, 1.0: 1.0, 2.0: 1.0, 5.0: 1.5})
+    assert _judge("ablation-robust-in-0-5-to-2-degrades-at-5", ablation=flat).verdict == g.HOLDS
+    steep = _ablation({0.5: 2.0, 1.0: 1.0, 2.0: 1.0, 5.0: 1.5})
+    assert _judge("ablation-robust-in-0-5-to-2-degrades-at-5", ablation=steep).verdict == g.CONTRADICTED
+    no_worse = _ablation({0.5: 1.0, 1.0: 1.0, 2.0: 1.0, 5.0: 1.0})
+    assert _judge("ablation-robust-in-0-5-to-2-degrades-at-5", ablation=no_worse).verdict == g.NO_EFFECT
+
+
+def _mapes(
+    values: dict[tuple[str, str], float], floor: float = 50.0, rival: float | None = None
+) -> pd.DataFrame:
+    """pidm-dp's per-trial MAPE of (system, parameter), and the midpoint floor's."""
+    columns: dict = {}
+    for (system, name), value in values.items():
+        c = (system, "id")
+        columns.setdefault(f"m.mape.{name}", {}).setdefault("pidm-dp", {})[c] = value * (
+            1 + 0.05 * (_jitter(seed=3) - 1)
+        )
+        columns.setdefault(f"m.mape_midpoint.{name}", {}).setdefault("pidm-dp", {})[c] = np.full(30, floor)
+        if rival is not None:
+            columns[f"m.mape.{name}"].setdefault("enkf-aug", {})[c] = np.full(30, rival)
+    conditions = {(s, "id") for s, _ in values}
+    scores = {"pidm-dp": _each(conditions, 1.0)} | ({"enkf-aug": _each(conditions, 1.0)} if rival else {})
+    return _frame(scores, **columns)
+
+
+HIERARCHY = {
+    ("lorenz63", "rho"): 5.0,
+    ("hyper5d", "p2"): 2.0,
+    ("lorenz96", "F"): 8.0,
+    ("lorenz63", "beta"): 22.0,
+    ("rabinovich_fabrikant", "gamma"): 24.0,
+}
+
+
+def test_the_identification_hierarchy_needs_each_parameter_in_its_range():
+    assert _judge("identification-hierarchy-global-local", _mapes(HIERARCHY)).verdict == g.HOLDS
+    off = {**HIERARCHY, ("lorenz96", "F"): 14.0}
+    claim = _judge("identification-hierarchy-global-local", _mapes(off))
+    assert claim.verdict == g.CONTRADICTED and "Lorenz-96 (20D) F (global 1-9%)" in claim.reason
+
+
+def test_identification_is_judged_on_every_parameter_against_the_floor():
+    claim = _judge("implicit-system-identification", _mapes(HIERARCHY, floor=50.0, rival=1.0))
+    assert claim.verdict == g.UNTESTABLE or "below the floor on 5" in claim.effect
+    assert "against enkf-aug: better on 0, worse on 5" in claim.effect
+    claim = _judge("implicit-system-identification", _mapes(HIERARCHY, floor=10.0))
+    assert claim.verdict == g.CONTRADICTED and "Lorenz (3D) ID beta" in claim.reason
+
+
+def test_the_cost_multiple_is_a_size_beside_the_papers():
+    claim = _judge("pidm-dp-cost-120x-enkf", _timed(1.11, 0.039))
+    assert claim.verdict == g.SMALLER and claim.effect.endswith("28x")
+    assert _judge("pidm-dp-cost-120x-enkf", _timed(120.0, 1.0)).verdict == g.HOLDS
+    assert (
+        _judge("pidm-dp-cost-120x-enkf", _timed(0.01, 0.1)).verdict == g.CONTRADICTED
+    )  # faster than the EnKF
+
+
+def test_the_five_chaotic_benchmarks_and_the_lorenz96_count_are_read_from_the_cards():
+    chaotic = {s: _card(1, {"chaotic": 30}) for s in SYSTEM_NAMES}
+    assert _judge("five-chaotic-benchmarks", cards=chaotic).verdict == g.HOLDS
+    two_periodic = {**chaotic, "hyper5d": _card(0, {"periodic": 30}), "rabinovich_fabrikant": _card(0, {})}
+    claim = _judge("five-chaotic-benchmarks", cards=two_periodic)
+    assert claim.verdict == g.PREMISE_FALSE and claim.effect.startswith("chaotic: 3 of 5")
+    claim = _judge("lorenz96-13-positive-exponents", cards={"lorenz96": _card(6, {"hyperchaotic": 30})})
+    assert claim.verdict == g.SMALLER
+    assert (
+        _judge("lorenz96-13-positive-exponents", cards={"lorenz96": _card(13, {"hyperchaotic": 30})}).verdict
+        == g.HOLDS
+    )
+
+
+def test_the_estimator_error_is_against_the_spectrum_of_the_same_trials():
+    cards = _chaotic_cards()
+    for card in cards.values():
+        for t in card.splits["id"].trials:
+            object.__setattr__(t, "exponents", [0.9])
+    conditions = [("lorenz63", "id"), ("rossler", "id")]
+    near = _frame(
+        {"linear-interp": _each(conditions, 1.0)},
+        **{"m.mle_truth": {"linear-interp": {c: 0.9 * (1 + 0.001 * _jitter(seed=4)) for c in conditions}}},
+    )
+    assert _judge("rosenstein-estimator-error", near, cards=cards).verdict == g.HOLDS
+    low = _frame(
+        {"linear-interp": _each(conditions, 1.0)},
+        **{"m.mle_truth": {"linear-interp": {c: 0.6 * _jitter(seed=4) for c in conditions}}},
+    )
+    claim = _judge("rosenstein-estimator-error", low, cards=cards)
+    assert claim.verdict == g.CONTRADICTED and "Rosenstein / QR 0.6" in claim.effect
+
+
+def test_the_budget_check_puts_the_papers_pidm_dp_numbers_in_place_of_ours():
+    rf = ("rabinovich_fabrikant", "ood")
+    # our pidm-dp 3x worse than our EnKF; the paper's PIDM-DP (0.1097) 3.2x better than an EnKF at 0.35
+    enkf = {rf: 0.35 * _jitter()}
+    claim = _judge("rf-ood-factor-over-enkf", _frame({"pidm-dp": {rf: 1.05 * _jitter(seed=8)}, "enkf": enkf}))
+    assert claim.verdict == g.CONTRADICTED and claim.budget.startswith(f"{g.HOLDS} (changes")
+    same = _judge("rf-ood-factor-over-enkf", _frame({"pidm-dp": {rf: 0.11 * _jitter(seed=8)}, "enkf": enkf}))
+    assert same.verdict == g.HOLDS and same.budget.startswith(f"{g.HOLDS} (same")
+    assert _judge("hyper5d-is-hyperchaotic").budget == v.NOT_ACCURACY
+
+
+def test_a_claim_on_a_false_premise_says_so():
+    enkf = _each(STIFF_HYPER, 1.0)
+    frame = _frame({"pidm-dp": _scaled(enkf, 0.5), "enkf": enkf, "enkf-aug": enkf})
+    cards = {"hyper5d": _card(0, {"periodic": 30}), "rabinovich_fabrikant": _card(0, {}, radius=12.0)}
+    judged = {c.id: c for c in v.evaluate(frame, EMPTY, cards)}
+    assert judged["hyper5d-is-hyperchaotic"].verdict == g.PREMISE_FALSE
+    claim = judged["outperforms-enkf-stiff-hyperchaotic"]
+    assert (claim.verdict, claim.rule) == (
+        g.PREMISE_FALSE,
+        "R5",
+    ) and "hyper5d-is-hyperchaotic" in claim.reason

@@ -369,4 +369,5 @@ class CSDI(OneNetworkState, Method):
         x = torch.where(cond_mask[:, None], cond_values[:, None], x)
         x = x.transpose(2, 3) * self.net.feature_std + self.net.feature_mean  # (B, S, L, D) normalised
         samples = batch.normalisation.denormalise_states(x.cpu().double().numpy())
-        return Reconstruction(states=np.median(samples, axis=1), samples=samples)
+        # float32 samples: half the wire (the median above is of the float64 ones)
+        return Reconstruction(states=np.median(samples, axis=1), samples=samples.astype(np.float32))

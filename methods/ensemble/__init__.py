@@ -6,7 +6,7 @@ them as benchmark methods; the twin-experiment tests run them directly."""
 from pidm_bench.methods.ensemble.analysis import perturbed_obs_analysis
 from pidm_bench.methods.ensemble.climatology import Climatology
 from pidm_bench.methods.ensemble.filter import FilterResult, FilterSettings, run_filter
-from pidm_bench.methods.ensemble.smoother import rts_gain, rts_smooth
+from pidm_bench.methods.ensemble.smoother import rts_gain, rts_smooth, rts_smooth_members
 
 __all__ = [
     "Climatology",
@@ -15,5 +15,6 @@ __all__ = [
     "perturbed_obs_analysis",
     "rts_gain",
     "rts_smooth",
+    "rts_smooth_members",
     "run_filter",
 ]

@@ -24,7 +24,9 @@ class FilterSettings:
     exceeds ``blowup_bound`` in magnitude, and is then replaced by a randomly chosen healthy
     member of its trial plus Gaussian jitter of ``reset_jitter`` times the healthy
     ensemble's std per component; a trial with fewer than ``min_healthy`` healthy members
-    has lost its ensemble. ``keep_gains`` stores the RTS backward gains."""
+    has lost its ensemble. ``keep_gains`` stores the RTS backward gains; ``keep_members``
+    the analysis members at every step (the method's samples), and with ``keep_gains`` the
+    forecast members too (the smoother's members need both)."""
 
     inflation: float = 1.0
     regularisation: float = 0.0
@@ -32,6 +34,7 @@ class FilterSettings:
     reset_jitter: float = 0.1
     min_healthy: int = 2
     keep_gains: bool = False
+    keep_members: bool = False
 
 
 @dataclass
@@ -40,7 +43,10 @@ class FilterResult:
     after the analysis (the forecast mean where nothing was observed), ``gains``
     (B, L-1, n, n) RTS gains or None, ``final`` (B, N, n) the last ensemble, ``resets`` (B,)
     repaired members, ``analyses`` (B,) analysis steps, ``lost_at`` (B,) the step at which
-    the ensemble was lost (-1: never). A lost trial's means are NaN from that step on."""
+    the ensemble was lost (-1: never), ``members_a`` and ``members_f`` (B, N, L, n) the
+    analysis and forecast members or None, in float32 (samples to score, not state to
+    compute with: half the memory, and the means above stay those of the float64 members).
+    A lost trial's means are NaN from that step on."""
 
     mean_f: np.ndarray
     mean_a: np.ndarray
@@ -49,6 +55,8 @@ class FilterResult:
     resets: np.ndarray
     analyses: np.ndarray
     lost_at: np.ndarray
+    members_a: np.ndarray | None = None
+    members_f: np.ndarray | None = None
 
 
 def run_filter(
@@ -77,6 +85,10 @@ def run_filter(
     resets = np.zeros(n_trials, dtype=int)
     analyses = np.zeros(n_trials, dtype=int)
     lost_at = np.full(n_trials, -1)
+    members_shape = (n_trials, n_members, n_steps, n_comp)
+    members_a = np.empty(members_shape, dtype=np.float32) if settings.keep_members else None
+    keep_f = settings.keep_members and settings.keep_gains
+    members_f = np.empty(members_shape, dtype=np.float32) if keep_f else None
     ensemble = np.array(initial, dtype=float)
     for k in range(n_steps):
         if k > 0:
@@ -87,6 +99,8 @@ def run_filter(
             if gains is not None:
                 _store_gains(gains[:, k - 1], previous, ensemble, lost_at, repaired)
         mean_f[:, k] = mean_a[:, k] = ensemble.sum(axis=1) / n_members
+        if members_f is not None:
+            members_f[:, :, k] = ensemble
         observed = np.flatnonzero(mask[:, k] & (lost_at < 0))
         if observed.size:
             noise = np.stack([rngs[b].standard_normal((n_members, len(seen))) for b in observed])
@@ -101,7 +115,9 @@ def run_filter(
             )
             mean_a[observed, k] = ensemble[observed].sum(axis=1) / n_members
             analyses[observed] += 1
-    return FilterResult(mean_f, mean_a, gains, ensemble, resets, analyses, lost_at)
+        if members_a is not None:
+            members_a[:, :, k] = ensemble
+    return FilterResult(mean_f, mean_a, gains, ensemble, resets, analyses, lost_at, members_a, members_f)
 
 
 def _repair_blown_up(

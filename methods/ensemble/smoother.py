@@ -5,7 +5,12 @@ equivalence to the ensemble Kalman smoother", QJRMS).
 The backward gain of step k is J_k = C(x^a_k, x^f_{k+1}) C(x^f_{k+1})^+, from the analysis
 ensemble at k and the forecast ensemble it produced at k+1, and the smoothed mean is
 x^s_k = x^a_k + J_k (x^s_{k+1} - x^f_{k+1}), starting from x^s_{L-1} = x^a_{L-1}. The
-gains are computed during the forward pass, so no ensemble history has to be stored.
+gains are computed during the forward pass, so the means need no ensemble history.
+
+The smoothed members (the smoother's samples) follow the same recursion member by member,
+x^s_{k,i} = x^a_{k,i} + J_k (x^s_{k+1,i} - x^f_{k+1,i}) (Raanes 2016, eq. 7): that needs
+the analysis and forecast members of every step, which the filter keeps on request. Their
+mean is the smoothed mean up to rounding; the reconstruction stays the mean recursion's.
 """
 
 from __future__ import annotations
@@ -38,4 +43,20 @@ def rts_smooth(mean_a: np.ndarray, mean_f: np.ndarray, gains: np.ndarray, dampin
     for k in range(mean_a.shape[1] - 2, -1, -1):
         correction = smoothed[:, k + 1] - mean_f[:, k + 1]
         smoothed[:, k] = mean_a[:, k] + damping * np.einsum("bij,bj->bi", gains[:, k], correction)
+    return smoothed
+
+
+def rts_smooth_members(
+    members_a: np.ndarray, members_f: np.ndarray, gains: np.ndarray, damping: float = 1.0
+) -> np.ndarray:
+    """Smoothed members (B, N, L, n), in the dtype of ``members_a``, from the filter's
+    analysis and forecast members ``members_a``, ``members_f`` (B, N, L, n) and the gains
+    of ``rts_smooth``, with the same ``damping``; each step's update in float64."""
+    smoothed = np.empty_like(members_a)
+    smoothed[:, :, -1] = members_a[:, :, -1]
+    following = members_a[:, :, -1].astype(float)
+    for k in range(members_a.shape[2] - 2, -1, -1):
+        correction = following - members_f[:, :, k + 1]
+        following = members_a[:, :, k] + damping * np.einsum("bij,bmj->bmi", gains[:, k], correction)
+        smoothed[:, :, k] = following
     return smoothed

@@ -15,6 +15,7 @@ e.g. for the ablation), ``w_data`` (150), ``g_thresh`` (0.15), ``guidance_scale`
 (multiplier of the clipped step; None: T / number of steps), ``clamp`` (3.0),
 ``param_median_steps`` (300: the reported estimate is the median of the first 300 steps
 of the parameter channels; the pooled mean over all steps is in the diagnostics),
+``posterior_samples`` (1: the draws per trial returned as samples, see method.py),
 ``grad_through_network`` (True: the text's gradient through eps_theta; False treats eps
 as constant, cheaper), ``progress``.
 
@@ -141,6 +142,8 @@ _PAPER: dict[str, Any] = {
     "requires_physics": False,
     "grad_through_network": True,
     "param_median_steps": 300,
+    # draws per trial returned as samples (method.py): 1 keeps the single draw of the paper
+    "posterior_samples": 1,
     "progress": True,
 }
 

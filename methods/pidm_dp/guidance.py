@@ -25,19 +25,10 @@ import numpy as np
 import torch
 
 from pidm_bench.data.normalisation import Normalisation
-from pidm_bench.science.integrators import dp5_step
+from pidm_bench.methods.common.residual import physics_residual
 from pidm_bench.systems import System
 
 SAFE_EPS = 1e-8  # the eps of eq. safe_grad
-
-
-def physics_residual(states: torch.Tensor, params: torch.Tensor, system: System, dt: float) -> torch.Tensor:
-    """Per-trial MSE (B,) between one DP5 step from each ``states[:, k]`` and ``states[:, k+1]``.
-
-    ``states`` (B, L, D_s) and ``params`` (B, P) in physical units.
-    """
-    advanced = dp5_step(system.vector_field, states[:, :-1], params[:, None, :], dt)
-    return (advanced - states[:, 1:]).pow(2).mean(dim=(1, 2))
 
 
 def split_joint(

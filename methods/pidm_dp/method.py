@@ -7,6 +7,14 @@
   code ran as "Pure AI" (shared/reference/paper_code_facts.md).
 
 ``fit_identity`` holds only the training keys, so the runner trains once for all three.
+
+``posterior_samples`` K (a sampling key, 1 in every profile): with K > 1 each trial also
+returns K samples (``Reconstruction.samples``, float32), scored by CRPS, coverage and rank
+histograms: the point estimate's own draw, unchanged, and K - 1 more drawn in one more
+sampler call from seeds derived from the trial's (``extra_seeds``), so the point estimate
+and its records stay what K = 1 gives. The cost is K times the sampling (K = 8: eight
+times the reconstruction's CPU time per trial, about 8 s at the cpu profile's 1 s), and
+the batch of the extra call is K - 1 times the runner's.
 """
 
 from __future__ import annotations
@@ -114,8 +122,9 @@ class PIDMDP(OneNetworkState, Method):
         return facts
 
     def reconstruct(self, batch: ObservationBatch, hook: LossHook | None = None) -> Reconstruction:
-        """Sample one reconstruction per trial; ``hook`` rewrites the per-trial guidance
-        loss (tests only: it exercises the non-finite skip and the exception fallback)."""
+        """Sample one reconstruction per trial (and ``posterior_samples`` - 1 more where it
+        is above 1); ``hook`` rewrites the per-trial guidance loss (tests only: it exercises
+        the non-finite skip and the exception fallback)."""
         import torch
 
         from pidm_bench.methods.common.torch_utils import torch_generator
@@ -161,7 +170,53 @@ class PIDMDP(OneNetworkState, Method):
             }
             for b in range(len(batch))
         ]
-        return Reconstruction(states=states.double().cpu().numpy(), params=params, diagnostics=diagnostics)
+        point = states.double().cpu().numpy()
+        samples = None
+        if int(c["posterior_samples"]) > 1:
+            first = point[:, None].astype(np.float32)
+            samples = np.concatenate([first, self._extra_samples(batch, sampler)], axis=1)
+        return Reconstruction(states=point, params=params, samples=samples, diagnostics=diagnostics)
+
+    def _extra_samples(self, batch: ObservationBatch, sampler: Any) -> np.ndarray:
+        """(B, K - 1, L, D) more draws of every trial's states, float32, from the seeds
+        ``extra_seeds`` gives, sampled together in one call of ``sampler``."""
+        import torch
+
+        from pidm_bench.methods.common.torch_utils import torch_generator
+        from pidm_bench.methods.pidm_dp.guidance import GuidanceLoss, split_joint
+
+        c, extra = self.config, int(self.config["posterior_samples"]) - 1
+        loss = GuidanceLoss.from_observations(
+            self.system,
+            batch.normalisation,
+            batch.dt,
+            np.repeat(batch.y_norm, extra, axis=0),
+            np.repeat(batch.mask, extra, axis=0),
+            float(c["w_data"]),
+            c["data_reduction"],
+            device=self.device,
+        )
+        seeds = extra_seeds(batch.seeds, extra)
+        generators = [torch_generator(s, self.device) for s in seeds.ravel()]
+        result = sampler.sample((self.channels, batch.mask.shape[1]), generators, loss)
+        with torch.no_grad():
+            states = split_joint(result.x0, self.system.state_dim, batch.normalisation)[0]
+        return states.float().cpu().numpy().reshape(len(batch), extra, *states.shape[1:])
+
+
+def extra_seeds(seeds: np.ndarray, extra: int) -> np.ndarray:
+    """(B, extra) seeds of a trial's draws after its first, from its seed and the draw's
+    number: none is the trial's own seed, so no extra draw repeats the point estimate."""
+    return np.array(
+        [
+            [
+                int(np.random.SeedSequence([int(s) % 2**63, j]).generate_state(1, np.uint64)[0])
+                for j in range(1, extra + 1)
+            ]
+            for s in seeds
+        ],
+        dtype=np.uint64,
+    )
 
 
 class PureAI(PIDMDP):

@@ -10,7 +10,9 @@ commands is a module that adds its subparsers and holds their ``cmd_*`` handlers
 * ``render``: ``leaderboard``, ``tables``, ``compare-paper``, ``dynamics``;
 * ``submission``: ``bundle``, ``merge``;
 * ``checkpoints``: ``checkpoints``;
-* ``tune``: ``tune``.
+* ``tune``: ``tune``;
+* ``calibrate``: ``calibrate``;
+* ``scaling``: ``scaling``.
 
 Imports go one way: this module imports the command modules, they import ``arguments`` and
 the layers below (execution, rendering, the store ...), and no command module names
@@ -24,7 +26,7 @@ import argparse
 import sys
 
 from pidm_bench import __version__
-from pidm_bench.cli import checkpoints, data, plugins, render, run, submission, tune
+from pidm_bench.cli import calibrate, checkpoints, data, plugins, render, run, scaling, submission, tune
 from pidm_bench.cli.arguments import Parser
 from pidm_bench.core.errors import BenchError
 
@@ -48,6 +50,8 @@ SUBCOMMANDS = (
     render.add_dynamics,
     plugins.add_check_plugin,
     tune.add_tune,
+    calibrate.add_calibrate,
+    scaling.add_scaling,
 )
 
 

@@ -20,7 +20,7 @@ from pidm_bench.data.splits import SPLITS
 from pidm_bench.execution.api import DEVICE_PATTERN
 from pidm_bench.execution.spec import DEFAULT_RETRIES
 from pidm_bench.store.results import DEFAULT_RESULTS
-from pidm_bench.systems import SYSTEM_NAMES, get_system
+from pidm_bench.systems import PREMISE_SYSTEM_NAMES, SYSTEM_NAMES, get_system
 
 
 class Parser(argparse.ArgumentParser):
@@ -78,9 +78,11 @@ def names(value: str) -> str | list[str]:
 
 
 def systems(value: str) -> list[str]:
-    """``--system`` as the list of systems (every one for ``all``), each checked: an unknown
-    name is a one-line error naming the valid ones."""
-    chosen = list(SYSTEM_NAMES) if value == "all" else value.split(",")
+    """``--system`` as the list of systems (the paper's five for ``all``, the three where its
+    premises hold for ``premise``), each checked: an unknown name is a one-line error naming
+    the valid ones."""
+    suites = {"all": SYSTEM_NAMES, "premise": PREMISE_SYSTEM_NAMES}
+    chosen = list(suites[value]) if value in suites else value.split(",")
     for name in chosen:
         get_system(name)
     return chosen

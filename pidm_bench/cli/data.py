@@ -17,18 +17,34 @@ from pidm_bench.core.errors import BenchError
 def add_datasets(sub: Any) -> None:
     p = sub.add_parser("datasets", help="build, verify or describe the frozen datasets")
     p.add_argument(
-        "action", choices=["build", "verify", "info", "freeze-protocols", "private", "private-summary"]
+        "action",
+        choices=["build", "verify", "info", "freeze-protocols", "regimes", "private", "private-summary"],
+        help="regimes: the Lyapunov-spectrum regime of every frozen test trajectory into the "
+        "frozen regimes table (a premise system's build writes its own rows)",
     )
     p.add_argument(
         "--protocols", action="store_true", help="verify: also the derived test sets of the sweep grids"
     )
-    p.add_argument("--system", default="all", help="a system, a comma list, or all")
+    p.add_argument(
+        "--system",
+        default="all",
+        help="a system, a comma list, all (the paper's five) or premise (the three where the "
+        "paper's premises hold)",
+    )
     p.add_argument("--workers", type=POSITIVE_INT, default=2, help="processes for generation")
     p.add_argument(
         "--refreeze",
         action="store_true",
         help="build: rewrite the frozen test files and manifest of systems already built "
         "(trajectories differ between machines in their last bits, so this changes the benchmark)",
+    )
+    p.add_argument(
+        "--from-cards",
+        default=None,
+        metavar="DIR",
+        help="regimes: take the trials' spectra from the dynamics cards under DIR (DIR/dynamics/"
+        "<system>.json, written on the frozen files under the current settings) instead of "
+        "integrating them again",
     )
     p.add_argument("--key", default=None, metavar="KEYFILE", help="private: the file holding the secret key")
     p.add_argument(
@@ -55,6 +71,14 @@ def cmd_datasets(args: argparse.Namespace) -> int:
             print(line)
     elif args.action == "freeze-protocols":
         print(build.freeze_protocols())
+    elif args.action == "regimes":
+        lines = (
+            _regimes_from_cards(Path(args.from_cards), systems(args.system))
+            if args.from_cards
+            else build.freeze_regimes(systems(args.system))
+        )
+        for line in lines:
+            print(line)
     elif args.action == "verify":
         problems = build.verify() + (build.verify_protocols() if args.protocols else [])
         for line in problems:
@@ -65,6 +89,23 @@ def cmd_datasets(args: argparse.Namespace) -> int:
     else:
         print(tabulate(build.info(), headers="keys", tablefmt="github"))
     return 0
+
+
+def _regimes_from_cards(out_dir: Path, names: list[str]) -> list[str]:
+    """``datasets regimes --from-cards DIR``: each system's rows from its card."""
+    from collections import Counter
+
+    from pidm_bench.data.regimes import write_regimes
+    from pidm_bench.science.dynamics import SETTINGS
+    from pidm_bench.store.card_regimes import rows_from_card
+
+    lines = []
+    for name in names:
+        rows = rows_from_card(out_dir, name)
+        write_regimes(rows, {name: SETTINGS[name]}, source=f"the trials of its dynamics card in {out_dir}")
+        counts = {s: dict(Counter(r.label for r in rows if r.split == s)) for s in ("id", "ood")}
+        lines.append(f"{name}: regimes from its card {counts}")
+    return lines
 
 
 def _private(args: argparse.Namespace) -> int:

@@ -32,7 +32,8 @@ class TrainingSet:
     """A training or validation split: clean trajectories and their parameters.
 
     ``states`` (N, L, D) and ``params`` (N, P) in physical units, ``times`` (L,),
-    ``regimes`` (N,), the normalisation of the system (training-split min/max), and
+    ``tail_regimes`` (N,) (the tail heuristic's labels), the normalisation of the system
+    (training-split min/max), and
     ``data_hash``: the hash of exactly these trajectories, for provenance.
     """
 
@@ -41,7 +42,7 @@ class TrainingSet:
     states: np.ndarray
     params: np.ndarray
     times: np.ndarray
-    regimes: np.ndarray
+    tail_regimes: np.ndarray
     normalisation: Normalisation
     data_hash: str
     manifest_hash: str
@@ -84,7 +85,7 @@ def load_training_set(
         states=np.stack([t.states for t in trajs]),
         params=np.stack([t.params for t in trajs]),
         times=GeneratorSettings().kept_times,
-        regimes=np.array([t.regime for t in trajs]),
+        tail_regimes=np.array([t.tail_regime for t in trajs]),
         normalisation=Normalisation.from_dict(entry["normalisation"]),
         data_hash=actual,
         manifest_hash=expected,
@@ -165,6 +166,7 @@ def _observed(
 ) -> TestSet:
     """The trajectories of ``clean`` observed under ``protocol`` with ``split``'s seeds."""
     trajs = [
-        Trajectory(s, p, s[0], r) for s, p, r in zip(clean.states, clean.params, clean.regimes, strict=True)
+        Trajectory(s, p, s[0], r)
+        for s, p, r in zip(clean.states, clean.params, clean.tail_regimes, strict=True)
     ]
     return make_test_set(system, split, trajs, normalisation, get_protocol(protocol))

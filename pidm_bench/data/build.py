@@ -13,6 +13,7 @@ import numpy as np
 import scipy
 
 from pidm_bench import __version__
+from pidm_bench.core.errors import DatasetError
 from pidm_bench.data.api import PROTOCOL_HASHES, DataHashWarning, load_test_set, load_training_set
 from pidm_bench.data.cache import combined_hash, trajectories, trajectory_hash
 from pidm_bench.data.generate import GeneratorSettings, Trajectory
@@ -27,16 +28,50 @@ from pidm_bench.data.normalisation import Normalisation
 from pidm_bench.data.observe import make_test_set
 from pidm_bench.data.paths import datasets_dir, restore_hint, test_file_name
 from pidm_bench.data.protocols import DEFAULT_PROTOCOL, GRIDS, Protocol, get_protocol
-from pidm_bench.data.splits import SPLITS, TEST_SPLITS, TRAINING_SPLITS
+from pidm_bench.data.regimes import (
+    RegimeRow,
+    load_regimes,
+    spectrum_rows,
+    trial_spectra,
+    write_regimes,
+)
+from pidm_bench.data.splits import SPLITS, TEST_SPLITS, TRAINING_SPLITS, SplitSpec
 from pidm_bench.data.store import read_metadata, sha256_file, write_test_set
 from pidm_bench.systems import SYSTEM_NAMES, get_system
+
+# A premise system's test split whose trajectories mostly leave its regime is drawn again
+# from the next block of its seed's streams, at most this many times.
+MAX_SPLIT_REDRAWS = 3
 
 
 def _summary(trajs: list[Trajectory]) -> dict:
     redraws: Counter = Counter()
     for t in trajs:
         redraws.update(t.redraws)
-    return {"regimes": dict(Counter(t.regime for t in trajs)), "redraws": dict(redraws)}
+    # "regimes": the tail heuristic of the data (the spectrum's labels are the regimes table)
+    return {"regimes": dict(Counter(t.tail_regime for t in trajs)), "redraws": dict(redraws)}
+
+
+def _premise_split(
+    name: str, split: str, workers: int, progress: bool
+) -> tuple[SplitSpec, list[Trajectory], list[RegimeRow], int]:
+    """A premise system's test split drawn until most of its trajectories are in the
+    system's regime by their spectra: the split (its first index moved on by one split size
+    per redraw), its trajectories, their regimes-table rows and the number of redraws."""
+    system = get_system(name)
+    base = SPLITS[split]
+    for redraw in range(MAX_SPLIT_REDRAWS + 1):
+        spec = SplitSpec(base.name, base.seed, base.first_index + redraw * base.size, base.size, base.ranges)
+        trajs = trajectories(name, spec, workers=workers, progress=progress)
+        params = np.stack([t.params for t in trajs])
+        spectrum = trial_spectra(name, np.stack([t.states[0] for t in trajs]), params)
+        rows = spectrum_rows(name, split, spectrum, params)
+        if sum(r.label in system.premise_regimes for r in rows) > len(rows) / 2:
+            return spec, trajs, rows, redraw
+    raise DatasetError(
+        f"{name} {split}: most trajectories leave the regime {'/'.join(system.premise_regimes)} "
+        f"after {MAX_SPLIT_REDRAWS} redraws; check the system's ranges"
+    )
 
 
 def build(
@@ -52,6 +87,9 @@ def build(
     elsewhere yields different (statistically equivalent) trajectories, and the committed
     files are the benchmark. Otherwise (new system, or ``refreeze``) the test files of the
     default protocol are written and the manifest updated. Returns one line per system."""
+    # lazily: science.dynamics imports torch, which listing and reading data never need
+    from pidm_bench.science.dynamics import SETTINGS
+
     directory = directory or datasets_dir()
     directory.mkdir(parents=True, exist_ok=True)
     manifest = manifest_to_update(directory)
@@ -65,10 +103,20 @@ def build(
             continue
         start = time.perf_counter()
         entry: dict = {"splits": {}, "files": {}}
+        specs = dict(SPLITS)
         by_split = {
-            s: trajectories(name, SPLITS[s], workers=workers, progress=progress)
-            for s in (*TRAINING_SPLITS, *TEST_SPLITS)
+            s: trajectories(name, SPLITS[s], workers=workers, progress=progress) for s in TRAINING_SPLITS
         }
+        rows: list[RegimeRow] = []
+        split_redraws: dict[str, int] = {}
+        for s in TEST_SPLITS:
+            if get_system(name).premise_regimes:
+                specs[s], by_split[s], split_rows, split_redraws[s] = _premise_split(
+                    name, s, workers, progress
+                )
+                rows += split_rows
+            else:
+                by_split[s] = trajectories(name, SPLITS[s], workers=workers, progress=progress)
         train = by_split["train"]
         normalisation = Normalisation.fit(
             np.stack([t.states for t in train]), np.stack([t.params for t in train])
@@ -77,16 +125,20 @@ def build(
         for split, trajs in by_split.items():
             hashes = [trajectory_hash(t.states, t.params) for t in trajs]
             entry["splits"][split] = {
-                "seed": SPLITS[split].seed,
-                "first_index": SPLITS[split].first_index,
+                "seed": specs[split].seed,
+                "first_index": specs[split].first_index,
                 "size": len(trajs),
                 "hash": combined_hash(hashes),
                 **_summary(trajs),
             }
+            if split in split_redraws:
+                labels = [r.label for r in rows if r.split == split]
+                entry["splits"][split]["split_redraws"] = split_redraws[split]
+                entry["splits"][split]["spectrum_regimes"] = dict(Counter(labels))
             if split in TRAINING_SPLITS:
                 entry["splits"][split]["trajectory_hashes"] = hashes
         for split in TEST_SPLITS:
-            ts = make_test_set(name, split, by_split[split], normalisation, protocol)
+            ts = make_test_set(name, split, by_split[split], normalisation, protocol, spec=specs[split])
             file_name = test_file_name(name, split, protocol.name)
             write_test_set(directory / file_name, ts, {"suite_version": __version__})
             entry["files"][split] = {
@@ -98,7 +150,11 @@ def build(
         manifest["systems"][name] = entry
         _stamp(manifest, settings, protocol, workers)
         save_manifest(manifest, directory)  # after each system, so a long build is usable early
-        report.append(f"{name}: test files frozen, manifest updated ({entry['build_seconds']} s)")
+        if rows:
+            write_regimes(rows, {name: SETTINGS[name]}, directory)
+            manifest = manifest_to_update(directory)  # with its regimes entry, for the next system
+        redrawn = f", split redraws {split_redraws}" if split_redraws else ""
+        report.append(f"{name}: test files frozen, manifest updated ({entry['build_seconds']} s{redrawn})")
     return report
 
 
@@ -134,7 +190,7 @@ def _stamp(manifest: dict, settings: GeneratorSettings, protocol: Protocol, work
                     k: {"seed": v.seed, "first_index": v.first_index, "size": v.size, "ranges": v.ranges}
                     for k, v in SPLITS.items()
                 },
-                "solvers": {n: vars(get_system(n).solver) for n in SYSTEM_NAMES},
+                "solvers": {n: vars(get_system(n).solver) for n in (*SYSTEM_NAMES, *manifest["systems"])},
             },
             "built_with": {
                 "numpy": np.__version__,
@@ -144,6 +200,28 @@ def _stamp(manifest: dict, settings: GeneratorSettings, protocol: Protocol, work
             },
         }
     )
+
+
+def freeze_regimes(systems: list[str] | None = None, directory: Path | None = None) -> list[str]:
+    """Compute the spectrum of every frozen test trajectory of ``systems`` (default: the
+    paper's five) from its first kept state and write their rows into the regimes table
+    beside the test files. Returns one line per system with its label counts."""
+    # lazily: science.dynamics imports torch, which listing and reading data never need
+    from pidm_bench.science.dynamics import SETTINGS
+
+    directory = directory or datasets_dir()
+    report = []
+    for name in systems or list(SYSTEM_NAMES):
+        start = time.perf_counter()
+        rows: list[RegimeRow] = []
+        for split in TEST_SPLITS:
+            ts = load_test_set(name, split, directory=directory)
+            spectrum = trial_spectra(name, ts.states[:, 0].astype(float), ts.params)
+            rows += spectrum_rows(name, split, spectrum, ts.params)
+        write_regimes(rows, {name: SETTINGS[name]}, directory, source="datasets regimes")
+        counts = {split: dict(Counter(r.label for r in rows if r.split == split)) for split in TEST_SPLITS}
+        report.append(f"{name}: regimes {counts} ({time.perf_counter() - start:.0f} s)")
+    return report
 
 
 def verify(directory: Path | None = None) -> list[str]:
@@ -171,12 +249,25 @@ def verify(directory: Path | None = None) -> list[str]:
                     f"{path.name}: the normalisation of {name} differs from the one frozen in {f['path']}; "
                     f"{restore_hint(path)}"
                 )
+    if isinstance(manifest, dict) and "regimes" in manifest:
+        try:
+            load_regimes(directory)
+        except DatasetError as exc:
+            problems.append(str(exc))
     return problems
 
 
 def info(directory: Path | None = None) -> list[dict]:
-    """One row per system and split: size, regimes, redraws, file and hash."""
+    """One row per system and split: size, the tail heuristic's regime counts (``tail_*``),
+    the spectrum's from the regimes table where it has the system, redraws, file and hash."""
+    # lazily: science.dynamics imports torch, which listing and reading data never need
+    from pidm_bench.science.dynamics import REGIMES
+
     manifest = load_manifest(directory)
+    try:
+        spectral = Counter((k[0], k[1], r.label) for k, r in load_regimes(directory).items())
+    except DatasetError:
+        spectral = Counter()
     rows = []
     for name, entry in manifest["systems"].items():
         for split, s in entry["splits"].items():
@@ -187,8 +278,14 @@ def info(directory: Path | None = None) -> list[dict]:
                     "split": split,
                     "size": s["size"],
                     "seed": s["seed"],
-                    **{r: s["regimes"].get(r, 0) for r in ("chaotic", "periodic", "fixed_point")},
+                    **{f"tail_{r}": s["regimes"].get(r, 0) for r in ("chaotic", "periodic", "fixed_point")},
+                    **(
+                        {f"spectrum_{r}": spectral[(name, split, r)] for r in REGIMES}
+                        if split in TEST_SPLITS
+                        else {f"spectrum_{r}": "" for r in REGIMES}
+                    ),
                     "redraws": sum(s["redraws"].values()),
+                    "split_redraws": s.get("split_redraws", ""),
                     "file": f.get("path", "(regenerated cache)"),
                     "hash": (f.get("sha256") or s["hash"])[:12],
                 }

@@ -59,7 +59,7 @@ def _save(path: Path, traj: Trajectory) -> None:
             states=traj.states,
             params=traj.params,
             initial_state=traj.initial_state,
-            regime=np.asarray(traj.regime),
+            regime=np.asarray(traj.tail_regime),  # the npz key of every cached file
             redraw_reasons=np.asarray(list(traj.redraws), dtype=str),
             redraw_counts=np.asarray(list(traj.redraws.values()), dtype=np.int64),
         )

@@ -45,7 +45,7 @@ class Trajectory:
     states: np.ndarray  # (L, D) physical units
     params: np.ndarray  # (P,)
     initial_state: np.ndarray  # (D,) at t = 0, before the transient
-    regime: str
+    tail_regime: str  # classify_regime's label; the spectrum's is the regimes table's
     redraws: Counter = field(default_factory=Counter)
 
 
@@ -106,7 +106,9 @@ def simulate(
 
 
 def classify_regime(states: np.ndarray, tail: int = 300) -> str:
-    """Label a trajectory chaotic, periodic or fixed_point from its own samples.
+    """The tail heuristic: label a trajectory chaotic, periodic or fixed_point from its own
+    samples (the frozen files' ``regime`` column, read as ``tail_regime``; the benchmark's one
+    regime label is the Lyapunov spectrum's, :func:`pidm_bench.data.regimes.regime_of`).
 
     * ``fixed_point``: over the last ``tail`` steps every channel's standard deviation is
       below 1% of the trajectory's scale (the larger of 1 and the largest |mean| there):

@@ -43,7 +43,7 @@ def make_test_set(
         y_norm=np.full(states.shape, np.nan),
         y=np.full(states.shape, np.nan),
         times=times,
-        regimes=np.array([t.regime for t in trajs]),
+        tail_regimes=np.array([t.tail_regime for t in trajs]),
         trajectory_seeds=np.full(len(trajs), spec.seed),
         trajectory_indices=np.asarray(spec.indices),
         observation_seeds=np.asarray(seeds),

@@ -32,7 +32,9 @@ class TestSet:
     """A frozen test split: ground truth and the observations every method sees.
 
     Shapes: ``states`` (N, L, D), ``params`` (N, P), ``mask`` (N, L), ``y`` and ``y_norm``
-    (N, L, D) with NaN where unobserved, ``times`` (L,), ``regimes`` (N,).
+    (N, L, D) with NaN where unobserved, ``times`` (L,), ``tail_regimes`` (N,): the tail
+    heuristic's label of each trial (the file's ``regime`` column; the spectrum's labels are
+    :func:`pidm_bench.data.regimes.regime_of`).
     """
 
     system: System
@@ -44,7 +46,7 @@ class TestSet:
     y: np.ndarray
     y_norm: np.ndarray
     times: np.ndarray
-    regimes: np.ndarray
+    tail_regimes: np.ndarray
     trajectory_seeds: np.ndarray
     trajectory_indices: np.ndarray
     observation_seeds: np.ndarray
@@ -102,7 +104,7 @@ def write_test_set(path: Path, ts: TestSet, extra_metadata: dict) -> None:
             columns[prefix + name] = pa.array(values[..., c].reshape(-1), mask=~flat_mask)
     for j, name in enumerate(ts.system.param_names):
         columns["param_" + name] = np.repeat(ts.params[:, j], length)
-    columns["regime"] = pa.array(np.repeat(ts.regimes, length)).dictionary_encode()
+    columns["regime"] = pa.array(np.repeat(ts.tail_regimes, length)).dictionary_encode()
     for key, values in (
         ("trajectory_seed", ts.trajectory_seeds),
         ("trajectory_index", ts.trajectory_indices),
@@ -178,7 +180,7 @@ def read_test_set(path: Path, expected_sha256: str | None = None) -> TestSet:
         y=np.stack([grid("obs_" + c) for c in names], axis=-1),
         y_norm=np.stack([grid("obs_norm_" + c) for c in names], axis=-1),
         times=df["t"].to_numpy()[:length].astype(float),
-        regimes=per_trial("regime").astype(str),
+        tail_regimes=per_trial("regime").astype(str),
         trajectory_seeds=per_trial("trajectory_seed"),
         trajectory_indices=per_trial("trajectory_index"),
         observation_seeds=per_trial("observation_seed"),

@@ -30,6 +30,7 @@ from pidm_bench.data.protocols import get_protocol
 from pidm_bench.data.store import TestSet
 from pidm_bench.isolation.host import MethodFailure
 from pidm_bench.isolation.session import MethodDescription
+from pidm_bench.science.probabilistic import ensemble_scores, point_scores
 from pidm_bench.science.scoring import OutputError, check_output, score_trial
 from pidm_bench.science.truth import mle_truth
 from pidm_bench.store.provenance import base_provenance, config_hash, device_info
@@ -84,11 +85,19 @@ def pending_trials(rf: ResultsFile, spec: RunSpec, chash: str, ts: TestSet, n: i
 
 
 def score_reconstruction(
-    ts: TestSet, i: int, *, x_hat: np.ndarray, p_hat: np.ndarray | None, diagnostics: dict[str, Any]
+    ts: TestSet,
+    i: int,
+    *,
+    x_hat: np.ndarray,
+    p_hat: np.ndarray | None,
+    diagnostics: dict[str, Any],
+    samples: np.ndarray | None = None,
 ) -> tuple[Status, dict[str, Any]]:
     """Status and metrics of the reconstruction ``x_hat`` (and estimates ``p_hat``) of trial
     ``i`` of ``ts`` against its truth: how a run scores a trial, and how ``pidm-bench verify``
-    rescores a submitted one. A method that reports ``diverged`` in its diagnostics diverged."""
+    rescores a submitted one. A method that reports ``diverged`` in its diagnostics diverged.
+    With ``samples`` (S, L, D) the probabilistic scores are the samples' (``crps_kind``
+    ensemble); without, the point estimate's (CRPS = MAE, no coverage or spread)."""
     dt = float(ts.times[1] - ts.times[0])
     status, metrics = score_trial(
         system=ts.system,
@@ -102,6 +111,11 @@ def score_reconstruction(
         mle_truth=mle_truth(ts.system, ts.states[i], dt),
         channels=ts.channels,
     )
+    with np.errstate(all="ignore"):  # a diverged trial's NaN scores stay NaN
+        if samples is None:
+            metrics.update(point_scores(x_hat, ts.states[i], ts.mask[i]))
+        else:
+            metrics.update(ensemble_scores(samples, ts.states[i], ts.mask[i]))
     return (DIVERGED if diagnostics.get("diverged") else status), metrics
 
 
@@ -190,7 +204,7 @@ class ConditionRun:
                 protocol=self.ts.protocol,
                 trial=i,
                 attempt=attempt,
-                regime=str(self.ts.regimes[i]),
+                regime=str(self.ts.tail_regimes[i]),
                 status=status,
                 error=error,
                 metrics=metrics or {},
@@ -213,7 +227,12 @@ class ConditionRun:
             diagnostics = (rec.diagnostics or [{}] * len(todo))[b] or {}
             p_hat = None if rec.params is None else np.asarray(rec.params)[b]
             status, metrics = score_reconstruction(
-                self.ts, i, x_hat=np.asarray(rec.states)[b], p_hat=p_hat, diagnostics=diagnostics
+                self.ts,
+                i,
+                x_hat=np.asarray(rec.states)[b],
+                p_hat=p_hat,
+                diagnostics=diagnostics,
+                samples=None if rec.samples is None else np.asarray(rec.samples)[b],
             )
             if self.spec.save_reconstructions:
                 save_reconstruction(

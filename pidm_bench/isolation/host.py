@@ -49,7 +49,7 @@ from pidm_bench.isolation.session import (
 from pidm_bench.isolation.wire import Channel, ChannelClosed, ChannelTimeout, ProtocolError
 from pidm_bench.isolation.worker import error_text
 from pidm_bench.store.model_cache import ensure_recorded, owner_directory
-from pidm_bench.systems import SYSTEM_NAMES
+from pidm_bench.systems import ALL_SYSTEM_NAMES
 
 # glibc hands a freed block of more than 128 KiB straight back to the kernel, and setting
 # any malloc tunable switches off its adaptive thresholds: so both are set. A torch method
@@ -88,7 +88,7 @@ def held_out_paths(results_dirs: list[Path]) -> list[Path]:
     paths = [datasets_dir(), cache / "protocols", *(Path(r) for r in results_dirs)]
     paths += [
         cache / "trajectories" / system / f"seed{SPLITS[split].seed}"
-        for system in SYSTEM_NAMES
+        for system in ALL_SYSTEM_NAMES
         for split in TEST_SPLITS
     ]
     root = _repository_root()

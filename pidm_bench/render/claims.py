@@ -134,16 +134,41 @@ class Tally(_Strict):
 
 
 class PairedSuperiority(_Conditions):
-    """``a`` significantly more accurate than ``b`` (ratio of mean RMSE over common trials,
-    CI below 1 and Holm-adjusted Wilcoxon below alpha) on every condition; ``also_against``
-    and ``tally_on`` are counted in the text, not decided on."""
+    """``a`` significantly more accurate than ``b`` (and than each of ``also_decisive``) on
+    every condition (Holm-adjusted Wilcoxon below alpha, the ratio of mean RMSE over common
+    trials and the median difference below); ``also_against`` and ``tally_on`` are counted
+    in the text, not decided on."""
 
     FIELDS: ClassVar[frozenset[str]] = frozenset({"effects", "tally", "also_tally", "wide_tally"})
     kind: Literal["paired_superiority"]
     a: str
     b: str
+    also_decisive: list[str] = []
     also_against: str | None = None
     tally_on: Tally | None = None
+
+
+class PairedEquivalence(_Conditions):
+    """``a`` and ``b`` claimed alike (the paper reports no significant difference): the
+    ratio CI within 1 +- ``margin`` on every condition; a CI that excludes 1 contradicts."""
+
+    FIELDS: ClassVar[frozenset[str]] = frozenset({"effects", "tally"})
+    kind: Literal["paired_equivalence"]
+    a: str
+    b: str
+    margin: float = Field(gt=0, lt=1)
+
+
+class SignificantCount(_Conditions):
+    """``a`` against each of ``against`` on every condition, Holm over all the tests: at
+    least the published ``count`` (a key of the claim's numbers) significantly in ``a``'s
+    favour, none significantly against it."""
+
+    FIELDS: ClassVar[frozenset[str]] = frozenset({"favour", "against_count", "null_list"})
+    kind: Literal["significant_count"]
+    a: str
+    against: list[str] = Field(min_length=1)
+    count: str
 
 
 class PublishedFactor(_Test):
@@ -182,6 +207,19 @@ class AblationSuperiority(_Conditions):
     wilcoxon: bool
 
 
+class AblationRobustness(_Conditions):
+    """The ablation's weights ``robust`` equivalent to ``reference`` (ratio CI within 1 +-
+    ``margin``, by the CI alone at N = 5) and ``degrading`` worse than it, per system."""
+
+    FIELDS: ClassVar[frozenset[str]] = frozenset({"effects"})
+    kind: Literal["ablation_robustness"]
+    method: str
+    robust: list[float] = Field(min_length=1)
+    reference: float
+    degrading: float
+    margin: float = Field(gt=0, lt=1)
+
+
 class ParameterMape(_Test):
     """``method``'s MAPE of one parameter with its bootstrap CI: below the midpoint floor's
     mean, and the CI containing the published MAPE."""
@@ -196,57 +234,91 @@ class ParameterMape(_Test):
     contains: str
 
 
-class LyapunovEquivalence(_Conditions):
-    """Ratio of the reconstruction's maximal Lyapunov exponent to the truth's, on the
-    conditions whose truth is chaotic (mean MLE above ``chaotic_mle``): equivalent if the
-    CI lies within 1 +- ``margin``, different if it excludes 1."""
+class Identification(_Conditions):
+    """Every parameter ``method`` estimates on every condition: its MAPE significantly below
+    the midpoint floor's (paired over trials, Holm over all parameters); against each of
+    ``compare`` only counted."""
 
-    FIELDS: ClassVar[frozenset[str]] = frozenset({"effects", "below", "above"})
+    FIELDS: ClassVar[frozenset[str]] = frozenset({"beats", "worse", "rivals"})
+    kind: Literal["identification"]
+    method: str
+    compare: list[str] = []
+
+
+class ParameterGroup(_Strict):
+    """Parameters the paper puts in one MAPE range: [``low``, ``high``] (keys of the claim's
+    published numbers), as (system, parameter) pairs."""
+
+    name: str
+    low: str
+    high: str
+    parameters: list[tuple[str, str]] = Field(min_length=1)
+
+
+class ParameterRange(_Test):
+    """Each listed parameter's MAPE CI within its group's published range."""
+
+    FIELDS: ClassVar[frozenset[str]] = frozenset({"effects"})
+    kind: Literal["parameter_range"]
+    method: str
+    split: Literal["id", "ood"]
+    groups: list[ParameterGroup] = Field(min_length=1)
+
+
+class LyapunovEquivalence(_Conditions):
+    """Ratio of the reconstruction's maximal Lyapunov exponent to the truth's, paired over
+    the test trials whose Lyapunov spectrum is chaotic (dynamics cards), on each condition
+    with enough of them: equivalent if the CI lies within 1 +- ``margin``, different if it
+    excludes 1."""
+
+    FIELDS: ClassVar[frozenset[str]] = frozenset(
+        {"effects", "within", "below", "above", "undecided", "left_out"}
+    )
     kind: Literal["lyapunov_equivalence"]
     method: str
-    chaotic_mle: float = Field(gt=0)
     margin: float = Field(gt=0, lt=1)
 
 
 class LyapunovCollapse(_Conditions):
-    """The same ratio with its CI below ``limit`` on every chaotic condition (collapse)."""
+    """The same ratio with its CI below ``limit`` on every such condition (collapse)."""
 
-    FIELDS: ClassVar[frozenset[str]] = frozenset({"effects"})
+    FIELDS: ClassVar[frozenset[str]] = frozenset({"effects", "left_out"})
     kind: Literal["lyapunov_collapse"]
     method: str
-    chaotic_mle: float = Field(gt=0)
     limit: float = Field(gt=0, lt=1)
 
 
 class StrongestOf(_Conditions):
-    """``method`` against the best (lowest mean RMSE) of ``against`` on each condition,
-    significantly lower everywhere (Holm over the conditions)."""
+    """``method`` against the best (lowest mean RMSE on that condition) of ``against`` on
+    each condition, significantly lower everywhere (Holm over the conditions)."""
 
-    FIELDS: ClassVar[frozenset[str]] = frozenset({"effects"})
+    FIELDS: ClassVar[frozenset[str]] = frozenset({"effects", "tally"})
     kind: Literal["strongest_of"]
     method: str
     against: list[str] = Field(min_length=1)
 
 
-class StrongestNonOracle(_Conditions):
-    """``method`` against the one of ``candidates`` with the lowest mean RMSE over all its
-    records, significantly lower on every condition (Holm)."""
-
-    FIELDS: ClassVar[frozenset[str]] = frozenset({"against", "effects", "tally"})
-    kind: Literal["strongest_non_oracle"]
-    method: str
-    candidates: list[str] = Field(min_length=1)
-
-
 class Spectrum(_Test):
     """From the system's dynamics card: at least ``positive`` positive Lyapunov exponents at
-    the canonical parameters and at least one test trajectory labelled ``label``."""
+    the canonical parameters (``about``: at least one, the count a size beside the published
+    one) and at least one test trajectory labelled ``label``."""
 
     FIELDS: ClassVar[frozenset[str]] = frozenset({"positive_found", "spectrum", "labels"})
     kind: Literal["spectrum"]
     system: str
     positive: str
     label: str
+    about: bool = False
+
+
+class ChaoticCount(_Test):
+    """From the dynamics cards: at least the published ``count`` of ``systems`` chaotic by
+    their spectrum at the canonical parameters."""
+
+    FIELDS: ClassVar[frozenset[str]] = frozenset({"chaotic", "labels"})
+    kind: Literal["chaotic_count"]
+    systems: list[str] = Field(min_length=1)
+    count: str
 
 
 class Stiffness(_Test):
@@ -272,23 +344,75 @@ class Speed(_Test):
     at_most_ratio: float = Field(gt=1)
 
 
+class CostRatio(_Test):
+    """``method``'s seconds per trajectory as a multiple of ``against``'s on the same CPU,
+    beside the published multiple ``ratio``."""
+
+    FIELDS: ClassVar[frozenset[str]] = frozenset({"seconds", "other", "ratio"})
+    kind: Literal["cost_ratio"]
+    method: str
+    against: str
+    ratio: str
+
+
+class GuidanceHealth(_Test):
+    """Reverse steps per trial whose guidance ``method`` zeroed as non-finite, per system:
+    none, if its schedule prevents the gradient explosions."""
+
+    FIELDS: ClassVar[frozenset[str]] = frozenset({"effects"})
+    kind: Literal["guidance_health"]
+    method: str
+    systems: list[str] = Field(min_length=1)
+
+
+class IntegratorAgreement(_Test):
+    """Our differentiable DP5 step (PyTorch, float64) against SciPy's RK45 step (NumPy) from
+    the same states, per system: the largest absolute difference at most ``bound``."""
+
+    FIELDS: ClassVar[frozenset[str]] = frozenset({"effects", "largest"})
+    kind: Literal["integrator_agreement"]
+    systems: list[str] = Field(min_length=1)
+    bound: str
+    states: int = Field(default=64, ge=1)
+
+
+class EstimatorError(_Test):
+    """The Rosenstein MLE of the true test trajectories against their QR (Benettin) largest
+    exponent (dynamics cards), paired over the spectrum-chaotic trials: the relative error
+    at most the published one, per system (``errors``: system -> key of the claim's numbers)."""
+
+    FIELDS: ClassVar[frozenset[str]] = frozenset({"effects"})
+    kind: Literal["estimator_error"]
+    errors: dict[str, str] = Field(min_length=1)
+    split: Literal["id", "ood"]
+
+
 TestSpec = Annotated[
     PairedSuperiority
+    | PairedEquivalence
+    | SignificantCount
     | PublishedFactor
     | UpToFactor
     | AblationSuperiority
+    | AblationRobustness
     | ParameterMape
+    | Identification
+    | ParameterRange
     | LyapunovEquivalence
     | LyapunovCollapse
     | StrongestOf
-    | StrongestNonOracle
     | Spectrum
+    | ChaoticCount
     | Stiffness
-    | Speed,
+    | Speed
+    | CostRatio
+    | GuidanceHealth
+    | IntegratorAgreement
+    | EstimatorError,
     Field(discriminator="kind"),
 ]
 # the parameters of a test that name one of the claim's published numbers
-PUBLISHED_KEYS = ("contains", "positive", "at_least", "at_most_seconds")
+PUBLISHED_KEYS = ("contains", "positive", "at_least", "at_most_seconds", "count", "ratio", "bound")
 
 
 class ClaimSpec(_Strict):
@@ -301,6 +425,12 @@ class ClaimSpec(_Strict):
     published: dict[str, Published] = {}
     test: TestSpec
     shown_in: str
+    # a premise of other claims (a property of a system): a contradiction reads "premise false"
+    premise: bool = False
+    # the ids of the premise claims this one rests on
+    premises: list[str] = []
+    # where the paper contradicts itself on this claim, said where the report meets it
+    inconsistency: str = ""
 
     def number(self, key: str) -> float:
         return self.published[key].value
@@ -316,6 +446,11 @@ class ClaimSpec(_Strict):
             test.system not in SYSTEM_NAMES
         ):
             raise ValueError(f"{self.id}: unknown system {test.system!r}")
+        named = [*getattr(test, "systems", [])] + [
+            s for g in getattr(test, "groups", []) for s, _ in g.parameters
+        ]
+        if unknown := sorted(set(named) - set(SYSTEM_NAMES)):
+            raise ValueError(f"{self.id}: unknown systems {unknown}")
         known = test.COMMON | test.FIELDS | test._params() | set(self.published)
         for name in ("describe", "effect"):
             fields = {f for _, f, _, _ in string.Formatter().parse(getattr(test, name)) if f}
@@ -350,6 +485,11 @@ class Claims(_Strict):
         ids = [c.id for c in self.claims]
         if len(set(ids)) != len(ids):
             raise ValueError(f"duplicate claim ids: {sorted({i for i in ids if ids.count(i) > 1})}")
+        premises = {c.id for c in self.claims if c.premise}
+        for claim in self.claims:
+            wrong = sorted(set(claim.premises) - premises)
+            if wrong:
+                raise ValueError(f"{claim.id}: rests on {wrong}, which are not premise claims of this file")
         return self
 
 

@@ -1,8 +1,11 @@
 """Writing tables three ways: Markdown, LaTeX (booktabs) and a static HTML page; one table
 (``write_table``) or a document of several (``write_document``); and the HTML pieces every
 page of the static site shares: the page layout (``templates/base.html.j2``, one stylesheet
-and one script, ``site.css`` and ``site.js``, at the site's root), ``HtmlTable`` (sortable,
-the best value of chosen columns in bold) and ``write_index``.
+and one script, ``site.css`` and ``site.js``, at the site's root, and the bar of ``NAV`` on
+top of every page, renewed by ``write_index`` as pages are added), ``HtmlTable`` (sortable
+and filterable, a caption and row headers, the best value of chosen columns in bold, the
+paper's method marked) and ``write_index``. A document's tables link the method, system and
+page names the site has pages for.
 
 The best value of a column is found here, when the page is rendered, not in the browser: a
 page reads the same with scripts off, and the rule is testable in Python. ``cell_number``
@@ -15,6 +18,7 @@ import html
 import json
 import math
 import re
+import xml.etree.ElementTree as ET
 from dataclasses import asdict, dataclass, field
 from importlib.resources import files
 from pathlib import Path
@@ -31,7 +35,7 @@ _ENV = Environment(
 MISSING = "—"
 # The site's shared files, at its root, and the folders its pages live in (one level deep).
 ASSETS = ("site.css", "site.js")
-SUBFOLDERS = ("tables", "systems", "methods")
+SUBFOLDERS = ("tables", "systems", "methods", "dynamics")
 # What the site's index shows beyond its links (written by pidm_bench.render.site).
 SITE_DATA = "site.json"
 _NUMBER = re.compile(r"^[\s\[(]*(?:p\s*)?[<≤=~]?\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)")
@@ -39,10 +43,28 @@ _NUMBER = re.compile(r"^[\s\[(]*(?:p\s*)?[<≤=~]?\s*([-+]?(?:\d+\.?\d*|\.\d+)(?
 # code, strikethrough, an entity, an HTML tag or a link. "p<0.001", a footnote "[a]" and the
 # underscore inside "rabinovich_fabrikant" are text already, and are left as they are.
 _MARKDOWN = re.compile(r"[\\|*`~&]|<(?=[A-Za-z/!?])|(?<![0-9A-Za-z])_|_(?![0-9A-Za-z])|\](?=[(\[:])")
+_NAV_BAR = re.compile(r"<!-- nav -->.*?<!-- /nav -->", re.S)
 _TITLE = re.compile(r"<title>(.*?)(?: · pidm-bench)?</title>", re.S)
 # Groups of the index's list of pages: the site's folders, then the top-level reports in order.
-_GROUPS = {"": "Reports", "systems": "Systems", "methods": "Methods", "tables": "The paper's tables"}
+_GROUPS = {
+    "": "Reports",
+    "systems": "Systems",
+    "dynamics": "Dynamics cards",
+    "methods": "Methods",
+    "tables": "The paper's tables",
+}
 _FIRST = ("leaderboard.html", "leaderboard_conditions.html", "leaderboard_cost.html", "reproduction.html")
+# The bar on top of every page: the pages a reader goes to, then every page (the index's list,
+# which links each system, method and dynamics card). A page not written yet is left out of it.
+NAV = (
+    ("index.html", "Home"),
+    ("leaderboard.html", "Leaderboard"),
+    ("leaderboard_conditions.html", "By condition"),
+    ("leaderboard_cost.html", "Cost"),
+    ("reproduction.html", "Paper vs ours"),
+    ("grid.html", "Observation grid"),
+    ("index.html#pages", "Every page"),
+)
 
 
 def fmt(value: Any, digits: int = 4) -> str:
@@ -89,12 +111,13 @@ def cell_number(text: str) -> float | None:
 
 @dataclass
 class Cell:
-    """One rendered cell: its text, a link relative to the site's root, and whether it is
-    the best of its column."""
+    """One rendered cell: its text, a link relative to the site's root, whether it is the
+    best of its column, and whether it names the marked method (the paper's)."""
 
     text: str
     href: str | None = None
     bold: bool = False
+    marked: bool = False
 
 
 @dataclass
@@ -103,8 +126,12 @@ class HtmlTable:
     fields and values). ``best`` maps a header to "min" or "max": the cells of that column
     holding its best number are bold (ties all bold; none where the column has fewer than
     two distinct numbers, or where more than half its rows hold the best: nothing stands
-    out). ``hrefs``, parallel to ``rows``, links cells (paths relative to the site's root,
-    None: no link)."""
+    out); a row whose ``row_data`` marks an oracle is never bold. ``hrefs``, parallel to
+    ``rows``, links cells (paths relative to the site's root, None: no link). ``marked``
+    names a method (the paper's): a cell naming it (its first word) is marked, and so is a
+    row it heads. ``row_data`` (parallel to ``rows``) and ``column_data`` (by header) are
+    ``data-*`` attributes of rows and columns, what the page's filters (``site.js``) read:
+    ``oracle``, ``learned``, ``system``, ``split``."""
 
     headers: list[str]
     rows: list[list[str]]
@@ -112,12 +139,19 @@ class HtmlTable:
     hrefs: list[list[str | None]] | None = None
     caption: str = ""
     sortable: bool = True
+    marked: str = ""
+    row_data: list[dict[str, str]] | None = None
+    column_data: dict[str, dict[str, str]] = field(default_factory=dict)
 
     def cells(self) -> list[list[Cell]]:
         winners = {}
+        # the best of the fair competitors: an oracle (given the truth) is never the one in bold
+        fair = {
+            i for i in range(len(self.rows)) if not self.row_data or self.row_data[i].get("oracle") != "1"
+        }
         for header, how in self.best.items():
             column = self.headers.index(header)
-            numbers = [n for row in self.rows if (n := cell_number(row[column])) is not None]
+            numbers = [n for i in sorted(fair) if (n := cell_number(self.rows[i][column])) is not None]
             if len(set(numbers)) > 1:
                 best = min(numbers) if how == "min" else max(numbers)
                 if 2 * numbers.count(best) <= len(numbers):  # most rows sharing it: nothing stands out
@@ -127,7 +161,8 @@ class HtmlTable:
                 Cell(
                     text,
                     self.hrefs[i][j] if self.hrefs else None,
-                    j in winners and cell_number(text) == winners[j],
+                    j in winners and cell_number(text) == winners[j] and i in fair,
+                    bool(self.marked) and text.split(" ", 1)[0] == self.marked,
                 )
                 for j, text in enumerate(row)
             ]
@@ -136,27 +171,100 @@ class HtmlTable:
 
     def as_dict(self) -> dict[str, Any]:
         """What the templates (and the site's ``site.json``) take."""
+        cells = self.cells()
         return {
             "caption": self.caption,
             "sortable": self.sortable,
             "headers": self.headers,
-            "cells": [[asdict(c) for c in row] for row in self.cells()],
+            "columns": [self.column_data.get(h, {}) for h in self.headers],
+            "rows": [
+                {"marked": bool(row) and row[0].marked, "data": self.row_data[i] if self.row_data else {}}
+                for i, row in enumerate(cells)
+            ],
+            "cells": [[asdict(c) for c in row] for row in cells],
         }
 
 
 def render_page(path: Path, site_root: Path, template: str, **context: Any) -> Path:
     """Render ``template`` to ``path``, a page of the site rooted at ``site_root``: its links
     to the index, the stylesheet and the script are relative, so the site opens from disk."""
-    depth = len(path.relative_to(site_root).parts) - 1
+    rel = path.relative_to(site_root)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(_ENV.get_template(template).render(root="../" * depth, **context), encoding="utf-8")
+    text = _ENV.get_template(template).render(root=_root(rel), nav=_nav(rel, site_root), **context)
+    path.write_text(text, encoding="utf-8")
     return path
+
+
+def _root(rel: Path) -> str:
+    return "../" * (len(rel.parts) - 1)
+
+
+def _nav(rel: Path, site_root: Path) -> list[dict[str, Any]]:
+    """The bar's links from the page ``rel``: those of ``NAV`` whose page is written (the
+    index always: it is written last)."""
+    return [
+        {"href": href, "text": text, "current": href == rel.as_posix()}
+        for href, text in NAV
+        if "#" in href or href in (rel.as_posix(), "index.html") or (site_root / href).is_file()
+    ]
+
+
+def _renew_nav(site_root: Path, rel: Path) -> None:
+    """The bar of a page written earlier, brought up to the pages written since (each render
+    command writes some; the bar of every page then links all of them)."""
+    path = site_root / rel
+    text = path.read_text(encoding="utf-8")
+    bar = _ENV.get_template("nav.html.j2").render(root=_root(rel), nav=_nav(rel, site_root)).strip()
+    renewed = _NAV_BAR.sub(lambda _: bar, text, count=1)
+    if renewed != text:
+        path.write_text(renewed, encoding="utf-8")
 
 
 def _site_root(out_dir: Path) -> Path:
     """The root of the site a page written into ``out_dir`` belongs to: the folder itself,
     or its parent for the site's subfolders (``pidm-bench tables`` writes into tables/)."""
     return out_dir.parent if out_dir.name in SUBFOLDERS else out_dir
+
+
+_NAME = re.compile(r"^[A-Za-z0-9._-]+$")
+
+
+def _linked_table(site_root: Path, headers: list[str], rows: list[list[str]]) -> HtmlTable:
+    """A document's table whose method, system and page names link their pages where the site
+    has them (a cell whose first word names one: "pidm-dp", "enks †", "lorenz63",
+    "leaderboard_conditions"), and whose rows of the paper's method are marked: the method
+    the site's headline names (``site.json``; none before the site is first written)."""
+    hrefs = []
+    for row in rows:
+        links = []
+        for text in row:
+            first = str(text).split(" ", 1)[0]
+            found = [f"{folder}{first}.html" for folder in ("methods/", "systems/", "") if _NAME.match(first)]
+            links.append(next((h for h in found if (site_root / h).is_file()), None))
+        hrefs.append(links)
+    data_path = site_root / SITE_DATA
+    data = json.loads(data_path.read_text(encoding="utf-8")) if data_path.is_file() else {}
+    marked = ((data.get("headline") or {}).get("paper") or {}).get("name", "")
+    return HtmlTable(headers, rows, hrefs=hrefs, marked=marked)
+
+
+_LENGTH = re.compile(r"^\s*([0-9.]+)\s*(pt|px)?\s*$")
+
+
+def svg_size(path: Path) -> tuple[int, int]:
+    """The width and height of an SVG in CSS pixels (matplotlib writes points: 1 pt = 4/3 px);
+    (0, 0) where the file or its size cannot be read."""
+    try:
+        root = ET.parse(path).getroot()
+    except (OSError, ET.ParseError):
+        return 0, 0
+    size = []
+    for attr in ("width", "height"):
+        match = _LENGTH.match(root.get(attr, ""))
+        if not match:
+            return 0, 0
+        size.append(round(float(match.group(1)) * (4 / 3 if match.group(2) == "pt" else 1)))
+    return size[0], size[1]
 
 
 @dataclass
@@ -200,7 +308,15 @@ def write_document(
     paths = [out_dir / f"{stem}.md", out_dir / f"{stem}.tex"]
     for path, text in zip(paths, ("\n".join(md), "\n".join(tex) + "\n"), strict=True):
         path.write_text(text, encoding="utf-8")
-    shown = [{**asdict(s), "table": HtmlTable(s.headers, s.rows).as_dict()} for s in sections]
+    root = _site_root(out_dir)
+    shown = [
+        {
+            **asdict(s),
+            "table": _linked_table(root, s.headers, s.rows).as_dict(),
+            "size": svg_size(out_dir / s.figure) if s.figure else (0, 0),
+        }
+        for s in sections
+    ]
     page = out_dir / f"{stem}.html"
     return [
         *paths,
@@ -230,7 +346,7 @@ def write_table(
     for path, text in zip(paths, (md, tex), strict=True):
         path.write_text(text, encoding="utf-8")
     if html:
-        table = HtmlTable(headers, rows).as_dict()
+        table = _linked_table(_site_root(out_dir), headers, rows).as_dict()
         page = out_dir / f"{stem}.html"
         paths.append(
             render_page(page, _site_root(out_dir), "table.html.j2", title=title, table=table, notes=notes)
@@ -239,16 +355,20 @@ def write_table(
 
 
 def write_index(out_dir: Path) -> Path:
-    """``index.html`` of the site under ``out_dir``: what the task is, the verdict and the
-    summary leaderboard (the sections the site left in ``site.json``, when it was rendered),
+    """``index.html`` of the site under ``out_dir``: the headline, what the task is, its
+    caveats and marks, the verdict and the summary leaderboard (what the site left in
+    ``site.json``, when it was rendered),
     then a link to every page under ``out_dir``, titled as the page is; and the stylesheet and
     script every page loads. Every render command calls it, so pages written later (the
-    paper's tables, the reproduction report) are linked too."""
+    paper's tables, the reproduction report) are linked too, from the index and from the bar
+    on top of every page (renewed here)."""
     out_dir = Path(out_dir)
     data_path = out_dir / SITE_DATA
     data = json.loads(data_path.read_text(encoding="utf-8")) if data_path.is_file() else {}
     groups: dict[str, list[dict[str, str]]] = {}
     pages = [p.relative_to(out_dir) for p in out_dir.rglob("*.html")]
+    for rel in pages:
+        _renew_nav(out_dir, rel)
     for rel in sorted(
         (p for p in pages if len(p.parts) <= 2 and p.as_posix() != "index.html"), key=_page_key
     ):
@@ -269,6 +389,9 @@ def write_index(out_dir: Path) -> Path:
             "sparse, noisy observations.",
         ),
         contents=data.get("sections", []),
+        headline=data.get("headline"),
+        caveats=data.get("caveats", []),
+        legend=data.get("legend", []),
         groups=list(groups.items()),
     )
 

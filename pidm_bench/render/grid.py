@@ -260,6 +260,7 @@ def grid_figure(frame: pd.DataFrame, path: Path) -> Path | None:
             ax.set_xticks([100 * f for f in FRACTIONS])
             _plain_log(ax.yaxis)
             ax.xaxis.set_major_formatter(plt.FuncFormatter(lambda v, _: f"{v:g}"))
+            ax.xaxis.set_minor_formatter(plt.NullFormatter())  # the labelled ticks are the fractions
             if i == 0:
                 ax.set_title(f"noise {noise:g}")
             if j == 0:

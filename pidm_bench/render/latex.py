@@ -19,7 +19,7 @@ import unicodedata
 from collections.abc import Sequence
 
 # The preamble packages the written tables need: booktabs for the rules, graphicx for \resizebox.
-PACKAGES = ("booktabs", "graphicx")
+PACKAGES = ("booktabs", "graphicx", "longtable", "array", "pdflscape")
 
 # LaTeX's special characters, plus those the default OT1 font encoding prints as other glyphs.
 _SPECIAL = {
@@ -131,6 +131,11 @@ _TRANSLATION = {**_SPECIAL, **UNICODE_TO_LATEX}
 # Cells longer than this are prose (the reproduction report's "known differences"): wrapped.
 _WRAP_CHARS = 60
 _WRAP_WIDTH = r"0.4\linewidth"
+_GAP = 0.018  # a column gap (2 x 3pt) as a share of a 345pt line
+_MIN_SHARE = 0.04
+_FLOOR_SHARE = 0.8  # a portrait table whose word floors take more of the line turns the page
+_LANDSCAPE = 1.6  # a landscape line (textheight) over a portrait one, in the article class
+_CHAR_SHARE = 0.0135  # one footnote-size character (about 4.5pt) as a share of that line
 _STEM = re.compile(r"[A-Za-z0-9_.:-]+")
 
 
@@ -185,6 +190,63 @@ def _cell(text: str, wrap: bool) -> str:
     return rf"\parbox[t]{{{_WRAP_WIDTH}}}{{\raggedright {escape(text)}\strut}}"
 
 
+_WORD_BREAKS = re.compile(r"[\s/_-]+")
+
+
+def _breakable(tex: str) -> str:
+    """A line may break after a slash or an underscore (page paths, system names), and the
+    cell's first word may be hyphenated (TeX never hyphenates a paragraph's first word)."""
+    return r"\hspace{0pt}" + tex.replace("/", r"/\allowbreak{}").replace(r"\_", r"\_\allowbreak{}")
+
+
+def _prose_widths(columns: list[list[str]], headers: Sequence[str]) -> tuple[list[float], bool]:
+    """Each column's share of the line width for a prose table, and whether the table goes
+    on landscape pages: shares by the column's longest cell (header included), capped so one
+    long column cannot starve the rest, and never narrower than its longest word (LaTeX
+    cannot break ``0.51,`` or ``rabinovich``); a table whose words do not fit the portrait
+    line turns the page, where the line is 1.6 times longer."""
+    cells = [[h, *column] for h, column in zip(headers, columns, strict=True)]
+    longest = [min(max(len(c) for c in column), _WRAP_CHARS * 2) for column in cells]
+    words = [max(len(w) for c in column for w in (_WORD_BREAKS.split(c) or [""])) for column in cells]
+    room = 1.0 - _GAP * len(columns)  # what the column gaps (2 \tabcolsep each) leave
+    landscape = sum(max(_MIN_SHARE, w * _CHAR_SHARE) for w in words) > room * _FLOOR_SHARE
+    char = _CHAR_SHARE / _LANDSCAPE if landscape else _CHAR_SHARE
+    room = 1.0 - _GAP / (_LANDSCAPE if landscape else 1.0) * len(columns)
+    floor = [max(_MIN_SHARE, w * char) for w in words]
+    rest = max(room - sum(floor), 0.0)
+    return [round(f + rest * n / sum(longest), 3) for f, n in zip(floor, longest, strict=True)], landscape
+
+
+def _prose_table(
+    stem: str, title: str, headers: Sequence[str], rows: Sequence[Sequence[str]], columns: list[list[str]]
+) -> list[str]:
+    """A ``longtable`` of ragged-right ``p`` columns in footnote size: a table of sentences
+    breaks across pages and wraps each cell in its column instead of shrinking to fit."""
+    widths, landscape = _prose_widths(columns, headers)
+    spec = "".join(rf">{{\raggedright\arraybackslash}}p{{{w}\linewidth}}" for w in widths)
+    head = " & ".join(escape(h) for h in headers) + r" \\"
+    table = [
+        r"\begingroup\footnotesize",
+        r"\setlength{\tabcolsep}{3pt}",
+        rf"\begin{{longtable}}{{{spec}}}",
+        rf"\caption{{{escape(title)}}}\label{{tab:{stem}}} \\",
+        r"\toprule",
+        head,
+        r"\midrule",
+        r"\endfirsthead",
+        r"\toprule",
+        head,
+        r"\midrule",
+        r"\endhead",
+        r"\bottomrule",
+        r"\endlastfoot",
+        *(" & ".join(_breakable(escape(c)) for c in row) + r" \\" for row in rows),
+        r"\end{longtable}",
+        r"\endgroup",
+    ]
+    return [r"\begin{landscape}", *table, r"\end{landscape}"] if landscape else table
+
+
 def latex_table(
     stem: str,
     title: str,
@@ -194,7 +256,8 @@ def latex_table(
 ) -> str:
     """The source of ``stem``.tex: a ``table`` float with ``\\caption{title}``,
     ``\\label{tab:stem}``, a booktabs ``tabular`` of ``headers`` and ``rows``, and the notes
-    as a small paragraph under it."""
+    as a small paragraph under it. A table with more than one column of prose (cells over
+    ``_WRAP_CHARS`` characters) is a page-breaking ``longtable`` at the line width instead."""
     if not _STEM.fullmatch(stem):
         raise ValueError(f"stem {stem!r} is not a usable label: letters, digits and _ . : - only")
     for row in rows:
@@ -202,12 +265,20 @@ def latex_table(
             raise ValueError(f"row {list(row)!r} has {len(row)} cells for {len(headers)} headers")
     columns = [[row[i] for row in rows] for i in range(len(headers))]
     wrap = [any(len(c) > _WRAP_CHARS for c in column) for column in columns]
+    notes_lines = [r"{\footnotesize\raggedright", *(escape(n) + r"\par" for n in notes), "}"] if notes else []
+    header_line = (
+        f"% {stem}.tex, written by {__name__}: needs \\usepackage{{{','.join(PACKAGES)}}}; "
+        f"\\input{{{stem}}} it."
+    )
+    if sum(wrap) > 1:
+        return (
+            "\n".join([header_line, *_prose_table(stem, title, headers, rows, columns), *notes_lines]) + "\n"
+        )
     spec = "".join(_column_spec(column) for column in columns)
     body = [" & ".join(escape(h) for h in headers) + r" \\", r"\midrule"]
     body += [" & ".join(_cell(c, w) for c, w in zip(row, wrap, strict=True)) + r" \\" for row in rows]
     lines = [
-        f"% {stem}.tex, written by {__name__}: needs \\usepackage{{{','.join(PACKAGES)}}}; "
-        f"\\input{{{stem}}} it.",
+        header_line,
         r"\begin{table}[htbp]",
         r"\centering",
         rf"\caption{{{escape(title)}}}",
@@ -222,11 +293,6 @@ def latex_table(
         "}",
     ]
     if notes:
-        lines += [
-            r"\par\smallskip",
-            r"{\footnotesize\raggedright",
-            *(escape(n) + r"\par" for n in notes),
-            "}",
-        ]
+        lines += [r"\par\smallskip", *notes_lines]
     lines.append(r"\end{table}")
     return "\n".join(lines) + "\n"

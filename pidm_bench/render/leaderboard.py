@@ -9,8 +9,9 @@ import pandas as pd
 
 from pidm_bench.core.errors import BenchError
 from pidm_bench.data.splits import TEST_SPLITS
+from pidm_bench.render.aggregate import BEATS, BELOW, TIES
 from pidm_bench.render.formats import MISSING, fmt, mean_std
-from pidm_bench.science.statistics import significance_label
+from pidm_bench.science.statistics import ALPHA, significance_label
 from pidm_bench.store.record_schema import SELF_REPORTED
 from pidm_bench.store.results import Records, tree_clean
 from pidm_bench.systems import SYSTEM_NAMES
@@ -18,6 +19,7 @@ from pidm_bench.systems import SYSTEM_NAMES
 ORACLE_MARK = " †"
 DIRTY_MARK = " ‡"
 FLOOR_MARK = " ▽"
+TIE_MARK = " ≈"
 SELF_REPORTED_MARK = " ◇"
 CONDITIONS = [(s, split) for s in SYSTEM_NAMES for split in TEST_SPLITS]
 
@@ -39,12 +41,18 @@ def _self_reported(stats: pd.DataFrame) -> pd.Series:
     return stats["self_reported"].fillna(0) > 0
 
 
-def _marks(diverged: int, failed: int, below_floor: float = 0.0) -> str:
-    """The marks a cell carries: below the interpolation floor, and trials that did not
-    give a finite reconstruction."""
+def _marks(diverged: int, failed: int, floor_state: str | None = None) -> str:
+    """The marks a cell carries: below or tied with the interpolation floor, and trials that
+    did not give a finite reconstruction."""
     parts = [f"{diverged}✗" if diverged else "", f"{failed} failed" if failed else ""]
     counts = f" ({', '.join(p for p in parts if p)})" if diverged or failed else ""
-    return (FLOOR_MARK if below_floor == 1.0 else "") + counts
+    return {BELOW: FLOOR_MARK, TIES: TIE_MARK}.get(floor_state or "", "") + counts
+
+
+def directed(p: float, direction: str) -> str:
+    """A significance label with the way it points: 'p<0.001 better' / 'p=0.012 worse' / 'n.s.'."""
+    label = significance_label(p)
+    return f"{label} {direction}" if direction and np.isfinite(p) and p < ALPHA else label
 
 
 def summary_rows(stats: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
@@ -54,7 +62,7 @@ def summary_rows(stats: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
     headers = [
         "method",
         "mean rank",
-        "beats the floor",
+        "floor: beats/ties/below",
         "failed",
         "diverged",
         *[f"{s} {split}" for s, split in present],
@@ -64,10 +72,10 @@ def summary_rows(stats: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
     for method, g in stats.groupby("method"):
         cells = {
             (r.system, r.split): mean_std(r.rmse_mean, r.rmse_std, 3)
-            + _marks(r.diverged, r.failed, r.below_floor)
+            + _marks(r.diverged, r.failed, r.floor_state)
             for r in g.itertuples()
         }
-        judged = g["below_floor"].dropna()
+        judged = g["floor_state"].dropna()
         rows.append(
             (
                 float(g["rank"].mean()),
@@ -76,7 +84,9 @@ def summary_rows(stats: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
                         method, bool(g.oracle.any()), bool(g.dirty.sum()), bool(g.is_self_reported.any())
                     ),
                     fmt(float(g["rank"].mean()), 2),
-                    "floor" if judged.empty else f"{int((judged == 0).sum())}/{len(judged)}",
+                    "floor"
+                    if judged.empty
+                    else "/".join(str(int((judged == k).sum())) for k in (BEATS, TIES, BELOW)),
                     f"{int(g.failed.sum())}/{int(g.n.sum())}",
                     f"{int(g.diverged.sum())}/{int(g.n.sum())}",
                     *[cells.get(c, MISSING) for c in present],
@@ -116,7 +126,7 @@ def condition_rows(stats: pd.DataFrame, reference: str) -> tuple[list[str], list
                 r.system,
                 r.split,
                 _method_label(r.method, r.oracle, bool(r.dirty), r.is_self_reported),
-                mean_std(r.rmse_mean, r.rmse_std) + _marks(0, 0, r.below_floor),
+                mean_std(r.rmse_mean, r.rmse_std) + _marks(0, 0, r.floor_state),
                 fmt(r.rmse_median),
                 f"[{fmt(r.rmse_ci_low, 3)}, {fmt(r.rmse_ci_high, 3)}]",
                 fmt(r.rank, 0),
@@ -125,7 +135,7 @@ def condition_rows(stats: pd.DataFrame, reference: str) -> tuple[list[str], list
                 str(r.n),
                 f"{fmt(r.mle_reconstruction, 3)} ({fmt(r.mle_truth, 3)})",
                 fmt(float(np.mean(mape)), 2) if mape else MISSING,
-                significance_label(getattr(r, "p_holm", np.nan)),
+                directed(getattr(r, "p_holm", np.nan), getattr(r, "direction_vs_reference", "")),
             ]
         )
     return headers, rows
@@ -175,8 +185,11 @@ def leaderboard_notes(
         "a bad output). "
         f"By condition, last column: paired two-sided Wilcoxon signed-rank test against {reference}, "
         "Holm-adjusted over the methods of the condition.",
-        f"{FLOOR_MARK.strip()} below the floor: a mean RMSE above the better of linear-interp and "
-        "cubic-spline on that condition; 'beats the floor': on how many conditions it is not.",
+        "Floor: each method against the better of linear-interp and cubic-spline on that condition, "
+        f"paired (Wilcoxon, Holm over the methods of the condition, below {ALPHA:g}, the ratio of means and "
+        f"the median difference the same way): {FLOOR_MARK.strip()} significantly worse than the floor, "
+        f"{TIE_MARK.strip()} no detectable difference from it (so not above it); 'floor: beats/ties/below' "
+        "counts the conditions.",
         f"{len(records)} trial records read from {Path(results_dir) / profile}.",
         *records.notes(),
         *dirty_note(records, require_clean),

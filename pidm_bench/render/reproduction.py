@@ -20,11 +20,16 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
-from pidm_bench.render.aggregate import condition_row, condition_stats
+from pidm_bench.render.aggregate import BEATS, BELOW, TIES, condition_row, condition_stats
+from pidm_bench.render.claims import load_claims
 from pidm_bench.render.formats import MISSING, Section, fmt, write_document
+from pidm_bench.render.grading import rule_notes
+from pidm_bench.render.guidance import HEADERS as GUIDANCE_HEADERS
+from pidm_bench.render.guidance import NOTE as GUIDANCE_NOTE
+from pidm_bench.render.guidance import guidance_rows
 from pidm_bench.render.leaderboard import dirty_note
 from pidm_bench.render.verdict import HEADERS as VERDICT_HEADERS
-from pidm_bench.render.verdict import verdict_rows
+from pidm_bench.render.verdict import PAPER_METHOD, chaotic_trials, evaluate, tally_text
 from pidm_bench.science.statistics import ALPHA, ddof1_std, equivalence_from_summary, summarise
 from pidm_bench.store.dynamics_card import load_cards
 from pidm_bench.store.results import latest, load_records, records_frame
@@ -70,18 +75,34 @@ COLUMN_NOTES = {
 GENERAL_NOTES = [
     "Data: the paper's samples were spaced 0.0500294 (linspace bug) while guidance and EnKF assumed 0.05; "
     "ours are exactly 0.05. Each of the paper's methods drew its own noise; ours are paired.",
-    "About 37% of Lorenz ID and 62% of OOD trajectories settle on fixed points in the paper's data, and in "
-    "ours (see 'pidm-bench datasets info'): RMSE means mix regimes.",
     "Lyapunov: the paper re-integrated each method's ODE for 8,000-20,000 steps from the reconstructed "
     "first point; ours is the Rosenstein estimate on the reconstruction itself.",
     "The paper's '95% CI' of a MAPE is sem x t(0.975, n-1); ours is a BCa bootstrap.",
 ]
+AGREES, CLOSE, DIFFERS, CANNOT_TELL = "agrees", "within 25%, differs", "differs", "cannot tell"
 AGREEMENT_NOTE = (
-    f"Agreement: 'agrees' when two one-sided Welch tests put our mean within {MARGIN:.0%} of the paper's "
-    f"(TOST p < {ALPHA:g}); 'differs' when the 95% CI of the ratio ours / paper excludes 1; otherwise "
-    "'cannot tell' (a non-significant difference is not agreement). The paper's trials are not ours, so no "
-    "paired test is possible."
+    f"Agreement, one label per cell, in this order: '{AGREES}' when two one-sided Welch tests put our mean "
+    f"within {MARGIN:.0%} of the paper's (TOST p < {ALPHA:g}) and the 95% CI of the ratio ours / paper "
+    f"contains 1; '{CLOSE}' when TOST shows it within {MARGIN:.0%} but the CI excludes 1 (a real, small "
+    f"difference); '{DIFFERS}' when the CI excludes 1 and TOST does not; otherwise '{CANNOT_TELL}' (a "
+    "non-significant difference is not agreement). The paper's trials are not ours, so no paired test is "
+    "possible."
 )
+
+
+def agreement_label(equivalent: bool, low: float, high: float) -> str:
+    """The one label of a published number against ours (:data:`AGREEMENT_NOTE`)."""
+    excludes_one = low > 1 or high < 1
+    if equivalent:
+        return CLOSE if excludes_one else AGREES
+    return DIFFERS if excludes_one else CANNOT_TELL
+
+
+def p_text(p: float) -> str:
+    """A p-value as printed: never a bare 0 or 1."""
+    if not np.isfinite(p):
+        return MISSING
+    return "< 0.001" if p < 0.001 else "> 0.999" if p > 0.999 else f"{p:.3f}"
 
 
 def paper_tables() -> dict:
@@ -91,16 +112,14 @@ def paper_tables() -> dict:
 def agreement(ours: pd.Series | None, mean: float, std: float, n: int) -> tuple[str, str, str]:
     """(ratio [CI], TOST p, label) of our condition row against a published mean and std."""
     if ours is None or not np.isfinite(ours["rmse_mean"]):
-        return MISSING, MISSING, "cannot tell"
+        return MISSING, MISSING, CANNOT_TELL
     e = equivalence_from_summary(
         float(ours["rmse_mean"]), float(ours["rmse_std"]), int(ours["n"]), mean, std, n, MARGIN
     )
     if not np.isfinite(e.ratio):
-        return MISSING, MISSING, "cannot tell"
-    label = (
-        "agrees" if e.equivalent else ("differs" if e.ratio_low > 1 or e.ratio_high < 1 else "cannot tell")
-    )
-    return f"{e.ratio:.2f} [{e.ratio_low:.2f}, {e.ratio_high:.2f}]", fmt(e.p_tost, 3), label
+        return MISSING, MISSING, CANNOT_TELL
+    label = agreement_label(e.equivalent, e.ratio_low, e.ratio_high)
+    return f"{e.ratio:.2f} [{e.ratio_low:.2f}, {e.ratio_high:.2f}]", p_text(e.p_tost), label
 
 
 def rmse_section(paper: dict, stats: pd.DataFrame, table: str, title: str, ddof0: bool) -> Section:
@@ -210,11 +229,7 @@ def sysid_section(paper: dict, frame: pd.DataFrame) -> Section:
         s = summarise(values)
         std_paper = row["ci95"] / sps.t.ppf(0.975, n - 1) * np.sqrt(n)  # their CI is sem x t
         e = equivalence_from_summary(s.mean, s.std, s.n, row["mape"], std_paper, n, MARGIN)
-        label = (
-            "agrees"
-            if e.equivalent
-            else ("differs" if e.ratio_low > 1 or e.ratio_high < 1 else "cannot tell")
-        )
+        label = agreement_label(e.equivalent, e.ratio_low, e.ratio_high)
         rows.append(
             [
                 row["system"],
@@ -225,7 +240,7 @@ def sysid_section(paper: dict, frame: pd.DataFrame) -> Section:
                 MISSING
                 if not np.isfinite(e.ratio)
                 else f"{e.ratio:.2f} [{e.ratio_low:.2f}, {e.ratio_high:.2f}]",
-                label if np.isfinite(e.ratio) else "cannot tell",
+                label if np.isfinite(e.ratio) else CANNOT_TELL,
             ]
         )
     return Section(
@@ -299,28 +314,90 @@ def _times(frame: pd.DataFrame, method: str, system: str) -> np.ndarray:
 
 
 def floor_section(stats: pd.DataFrame) -> Section:
-    """Where a method is above the better interpolation floor, with the evidence of why."""
-    headers = ["method", "beats the floor on", "below the floor on"]
+    """Each method against the better interpolation floor, in three states by a paired test."""
+    headers = ["method", "beats the floor on", "ties it on", "below it on"]
     rows = []
     if not stats.empty:
-        judged = stats.dropna(subset=["below_floor"])
+        judged = stats.dropna(subset=["floor_state"])
         for method, g in judged.groupby("method"):
-            below = g[g.below_floor == 1.0]
-            where = ", ".join(f"{r.system} {r.split}" for r in below.itertuples()) or "none"
-            rows.append([method, f"{int((g.below_floor == 0).sum())} of {len(g)}", where])
+
+            def where(state: str, g: pd.DataFrame = g) -> str:
+                hit = g[g.floor_state == state]
+                return f"{len(hit)}: " + (
+                    ", ".join(f"{r.system} {r.split}" for r in hit.itertuples()) or "none"
+                )
+
+            rows.append([method, where(BEATS), where(TIES), where(BELOW)])
     return Section(
         "floors",
         "Methods against the interpolation floors",
         headers,
         rows,
         [
-            "The floor of a condition is the better of linear-interp and cubic-spline there (mean RMSE).",
+            "The floor of a condition is the better of linear-interp and cubic-spline there (mean RMSE); "
+            "each method is compared with it on the paired trials by the Wilcoxon test, Holm over the "
+            f"methods of the condition, at {ALPHA:g}, the ratio of means and the median difference pointing "
+            "the same way. A method that ties the floor is not above it.",
             "Why a learned method stays below it is shown, on validation trials, in docs/tuning.md: its "
-            "error "
-            "by distance to the nearest observation and its learning curve over the training budget.",
+            "error by distance to the nearest observation and its learning curve over the training budget.",
         ],
-        "A learned method below the floor on a condition does worse than drawing a line between the "
-        "observations: it is marked in every table.",
+        "A method below the floor on a condition does worse than drawing a line between the observations.",
+    )
+
+
+BUDGET_NOTE = (
+    "Budget check (column 'with the paper's PIDM-DP numbers'): each accuracy claim decided again with the "
+    f"paper's own published PIDM-DP RMSE (Table grand summary, mean and std converted to ddof 1, N = 30) in "
+    f"place of our {PAPER_METHOD} trials, against our trials of the other method: unpaired, so Welch's test "
+    "and the delta-method CI of the ratio of means replace the paired ones. 'same' means the verdict does "
+    "not depend on our CPU budget for PIDM-DP."
+)
+
+
+def inconsistency_section() -> Section:
+    """Where the paper contradicts itself on a claim, beside the claim."""
+    rows = [[c.text, c.where, c.inconsistency] for c in load_claims().claims if c.inconsistency]
+    return Section(
+        "inconsistencies",
+        "Where the paper contradicts itself",
+        ["claim of the paper", "where", "what the paper says elsewhere"],
+        rows,
+        ["Quotes and numbers are the paper's own (shared/paper/pidm-dp.tex and its tables)."],
+        "Claims whose own text, tables or captions disagree with each other, named where the report meets "
+        "them.",
+    )
+
+
+def guidance_section(frame: pd.DataFrame) -> Section:
+    """Per method and system: the reverse steps per trial the guided samplers ran unguided."""
+    return Section(
+        "guidance",
+        "Guidance health: steps whose physics and data guidance was dropped",
+        GUIDANCE_HEADERS,
+        guidance_rows(frame),
+        [GUIDANCE_NOTE],
+        "How often the guided methods ran unguided: the claim that the linear schedule prevents gradient "
+        "explosions is tested on the first count.",
+    )
+
+
+def fixed_point_note(cards: dict) -> str:
+    """The share of Lorenz-63 test trajectories that settle on a fixed point, by the spectrum."""
+    card = cards.get("lorenz63")
+    if card is None:
+        return "Regimes of the test trajectories: see the dynamics cards (pidm-bench dynamics)."
+    shares = []
+    for split in ("id", "ood"):
+        counts = card.splits[split].label_counts
+        total = sum(counts.values())
+        shares.append(f"{counts.get('fixed_point', 0)} of {total} {split.upper()}")
+        chaotic = len(chaotic_trials(cards, "lorenz63", split) or [])
+        shares[-1] += f" ({chaotic} chaotic)"
+    return (
+        "Lorenz-63 test trajectories that settle on a fixed point by their Lyapunov spectrum (dynamics "
+        "card): "
+        + ", ".join(shares)
+        + ". RMSE means mix regimes; the Lyapunov claims use the spectrum-chaotic trials only."
     )
 
 
@@ -335,23 +412,31 @@ def write_reproduction(
     ablation = latest(records_frame(ablation_records))
     stats = condition_stats(records)
     paper = paper_tables()
+    cards = load_cards(out_dir)
+    claims = evaluate(frame, ablation, cards)
     verdict = Section(
         "verdict",
         "Verdict: what the paper's claims come to on this suite",
         VERDICT_HEADERS,
-        verdict_rows(frame, ablation, load_cards(out_dir)),
+        [c.row() for c in claims],
         [
-            "Effect sizes: ratio of mean RMSE over the same trials (< 1: the first method is more accurate) "
-            "with a paired BCa bootstrap 95% CI; 'better' needs the CI below 1 and the paired Wilcoxon test "
-            f"(Holm-adjusted within the claim) below {ALPHA:g}.",
+            *rule_notes(),
+            "Effect sizes: ratio of mean RMSE over the same trials (< 1: the first method is more accurate). "
+            "Holm adjusts within each claim; a claim on one condition has one test, so its p is the raw one; "
+            "the ablation's claims (N = 5) are judged by the CI alone, since no Wilcoxon p can reach "
+            f"{ALPHA:g} there.",
+            BUDGET_NOTE,
             "Our pidm-dp, pure-ai, csdi, gru-ode and esn ran at the cpu profile, each tuned by the same "
             "procedure and budget on validation only (docs/tuning.md); enkf and enks are oracles (given the "
             "parameters); enkf-aug and enks-aug are not.",
         ],
-        "Each claim from the paper's abstract, results and conclusion, tested on our frozen, paired trials.",
+        f"Each of the paper's {len(claims)} quantitative or comparative claims, tested on our frozen, paired "
+        "trials. " + tally_text(claims) + ".",
     )
     sections = [
         verdict,
+        inconsistency_section(),
+        guidance_section(frame),
         rmse_section(
             paper, stats, "grand_summary", "Reconstruction RMSE (paper Table grand summary)", ddof0=True
         ),
@@ -367,10 +452,11 @@ def write_reproduction(
     footnotes = [
         f"[{mark}] {column} -> our {method}: {note}" for column, (method, mark, note) in COLUMN_NOTES.items()
     ]
+    notes = [*GENERAL_NOTES, fixed_point_note(cards)]
     return write_document(
         out_dir,
         "reproduction",
         "Reproduction report: the paper's claims and tables beside pidm-bench",
         sections,
-        [f"profile {profile}.", *footnotes, *GENERAL_NOTES, *records.notes(), *notes_dirty],
+        [f"profile {profile}.", *footnotes, *notes, *records.notes(), *notes_dirty],
     )

@@ -20,8 +20,8 @@ from pidm_bench.render.aggregate import (
     truth_mle,
 )
 from pidm_bench.render.formats import MISSING, fmt, mean_std, write_table
-from pidm_bench.render.leaderboard import dirty_note
-from pidm_bench.science.statistics import significance_label, summarise
+from pidm_bench.render.leaderboard import directed, dirty_note
+from pidm_bench.science.statistics import summarise
 from pidm_bench.store.dynamics_card import DynamicsCard, load_cards
 from pidm_bench.store.results import load_records, records_frame
 from pidm_bench.systems import SYSTEM_NAMES, get_system
@@ -47,7 +47,11 @@ def rmse_table(
                 row.append(MISSING if c is None else mean_std(c.rmse_mean, c.rmse_std))
             if compared:
                 c = condition_row(stats, compared, system, split)
-                row.append(MISSING if c is None else significance_label(c.get("p_vs_reference", np.nan)))
+                row.append(
+                    MISSING
+                    if c is None
+                    else directed(c.get("p_vs_reference", np.nan), c.get("direction_vs_reference", ""))
+                )
             rows.append(row)
     return headers, rows
 
@@ -254,11 +258,13 @@ def write_tables(results_dir: Path, profile: str, out_dir: Path, require_clean: 
         "regimes",
         "RMSE by regime (the Lyapunov spectrum of each trial's truth)",
         *regime_rows(records, load_cards(out_dir.parent)),
-        rmse_common
+        common
         + [
+            "Mean RMSE (physical units, paper scoring) of each method over the trials of that regime; "
+            "the trials column counts them.",
             "Regimes from the QR (Benettin) spectrum of each test trajectory (dynamics cards): hyperchaotic "
             "(two or more positive exponents), chaotic (one), periodic (largest zero), fixed point (all "
-            "negative); rendered once the cards exist (pidm-bench dynamics)."
+            "negative); rendered once the cards exist (pidm-bench dynamics).",
         ],
     )
     paths += write_table(

@@ -77,16 +77,28 @@ SETTINGS: dict[str, SpectrumSettings] = {
     "hyper5d": SpectrumSettings(h=0.02, transient=20.0, duration=200.0, qr_every=5),
     "lorenz96": SpectrumSettings(h=0.025, transient=10.0, duration=60.0, qr_every=5),
     "rabinovich_fabrikant": SpectrumSettings(h=0.05, transient=100.0, duration=1000.0, qr_every=4),
+    # The premise systems. Chaotic Rabinovich-Fabrikant reaches rho(J) ~ 15 (h = 0.02:
+    # rho h <= 0.3). Hyperchaotic Rossler's z spikes reach |x| ~ 130 and rho(J) ~ 130, hence
+    # h = 0.01; its lambda_2 ~ 0.02 needs 1000 time units for a zero tolerance of 0.005.
+    # Hindmarsh-Rose (in time units of 5) reaches rho(J) ~ 64 on its spikes (h = 0.02:
+    # rho h <= 1.3) and its lambda_1 ~ 0.07 sits beside a slow direction of about -0.03,
+    # hence 1000 time units; 100 of transient let the slow variable z (rate 5 r ~ 0.03) settle.
+    "rabinovich_fabrikant_chaotic": SpectrumSettings(h=0.02, transient=100.0, duration=1000.0, qr_every=5),
+    "hyper_rossler": SpectrumSettings(h=0.01, transient=100.0, duration=1000.0, qr_every=5),
+    "hindmarsh_rose": SpectrumSettings(h=0.02, transient=100.0, duration=1000.0, qr_every=5),
 }
 
 
 @dataclass(frozen=True)
 class Reference:
-    """A published spectrum (``None`` where an exponent is not given) and its source."""
+    """A published spectrum (``None`` where an exponent is not given) and its source, with
+    the number of positive exponents and a note where the comparison needs one."""
 
     exponents: tuple[float | None, ...]
     kaplan_yorke: float | None
     source: str
+    n_positive: int | None = None
+    note: str | None = None
 
 
 LITERATURE: dict[str, Reference] = {
@@ -95,12 +107,92 @@ LITERATURE: dict[str, Reference] = {
     ),
     "rossler": Reference((0.071, 0.0, -5.39), 2.01, "(a, b, c) = (0.2, 0.2, 5.7), e.g. Sprott (2003)"),
     "lorenz96": Reference(
-        (1.7,),
-        None,
-        "largest exponent for N = 40 variables at F = 8; this suite has N = 20, whose spectrum "
-        "differs (not directly comparable)",
+        (1.52,),
+        13.4,
+        "N = 20 variables at F = 8, this suite's size (reference values): lambda_1 about "
+        "1.50-1.55, 6 positive exponents, Kaplan-Yorke dimension about 13.4",
+        n_positive=6,
+        note="N = 40 (Lorenz 1996; Lorenz and Emanuel 1998), the size most papers use and the "
+        "paper's 'about 13 positive exponents', has lambda_1 about 1.69 and 12-13 positive: the "
+        "unstable modes are roughly a fixed fraction of the ring (an extensive spectrum), so half "
+        "the variables carry half the positive exponents and a slightly smaller lambda_1",
+    ),
+    "rabinovich_fabrikant": Reference(
+        (0.0, -0.04, -0.04),
+        1.0,
+        "(alpha, gamma) = (0.14, 0.1): a stable limit cycle (Danca and Romera 2008); the exponents "
+        "sum to the constant divergence 2 (gamma - alpha) = -0.08",
+        n_positive=0,
+        note="the system is chaotic elsewhere: at (alpha, gamma) = (0.98, 0.1) (Rabinovich and "
+        "Fabrikant 1979) and at (1.1, 0.87), lambda_1 about 0.20 (Danca and Chen 2004; this suite's "
+        "rabinovich_fabrikant_chaotic)",
+    ),
+    "rabinovich_fabrikant_chaotic": Reference(
+        (0.198, 0.0, -0.658),
+        2.30,
+        "(alpha, gamma) = (1.1, 0.87): chaotic (Danca and Chen 2004; their a is gamma and b is "
+        "alpha); dysts lists 0.242, 0, -0.672",
+        n_positive=1,
+        note="coexisting and hidden attractors and a dependence on the integration step are "
+        "documented (Danca et al., arXiv 1511.07765, 1509.09206)",
+    ),
+    "hyper_rossler": Reference(
+        (0.11, 0.02, 0.0, -25.0),
+        3.005,
+        "(a, b, c, d) = (0.25, 3, 0.5, 0.05): Wolf, Swift, Swinney and Vastano (1985), table 1",
+        n_positive=2,
     ),
 }
+
+
+def step_error(f: VectorField, orbit: np.ndarray, p: np.ndarray, h: float) -> np.ndarray:
+    """The local error of one DP5 step of ``h`` from each state of ``orbit`` (..., D) with
+    parameters ``p`` (..., P), relative to ``max(1, |x|_inf)``: the difference between one
+    step of ``h`` and two of ``h / 2``, Richardson-scaled by ``1 / (1 - 2^-5)`` (a 5th-order
+    step). Its size beside the data solver's ``rtol`` says whether the spectrum's orbit is
+    integrated at the data's accuracy."""
+    x = np.asarray(orbit, dtype=float)
+    one = dp5_step(f, x, p, h)
+    two = dp5_step(f, dp5_step(f, x, p, h / 2), p, h / 2)
+    scale = np.maximum(1.0, np.abs(x).max(axis=-1))
+    return np.abs(one - two).max(axis=-1) / (1.0 - 2.0**-5) / scale
+
+
+def mean_divergence(f: VectorField, orbit: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """The time average of the divergence ``tr J`` of the vector field along each orbit
+    ``orbit`` (N, n, D) (states equally spaced in time) with parameters ``p`` (N, P): what
+    the Lyapunov exponents of a bounded orbit sum to (Liouville's formula)."""
+    x = torch.as_tensor(np.asarray(orbit, dtype=float))
+    params = torch.as_tensor(np.asarray(p, dtype=float)).unsqueeze(1).expand(-1, x.shape[1], -1)
+    trace = torch.diagonal(jacobian(f, x, params), dim1=-2, dim2=-1).sum(-1)
+    return trace.mean(dim=1).numpy()
+
+
+def orbit_divergence(
+    f: VectorField, x0: np.ndarray, p: np.ndarray, settings: SpectrumSettings, bound: float = np.inf
+) -> np.ndarray:
+    """The time-averaged divergence along the orbits from ``x0`` (N, D) with ``p`` (N, P)
+    over the averaging period of ``settings``, sampled where :func:`lyapunov_spectrum`
+    re-orthonormalises, by integrating the state alone (no tangent vectors); NaN for an
+    orbit that leaves ``bound``."""
+    x = np.asarray(x0, dtype=float)
+    tau_steps = settings.qr_every
+    n_transient = round(settings.transient / (settings.h * tau_steps))
+    n_total = n_transient + round(settings.duration / (settings.h * tau_steps))
+    kept = []
+    with np.errstate(all="ignore"):
+        for k in range(n_total):
+            for _ in range(tau_steps):
+                x = dp5_step(f, x, p, settings.h)
+            x = np.where((np.abs(x).max(axis=-1, keepdims=True) < bound), x, np.nan)
+            if k >= n_transient:
+                kept.append(x)
+    orbit = np.stack(kept, axis=1)
+    bounded = np.isfinite(orbit).all(axis=(1, 2))
+    out = np.full(len(x), np.nan)
+    if bounded.any():
+        out[bounded] = mean_divergence(f, orbit[bounded], np.asarray(p, dtype=float)[bounded])
+    return out
 
 
 def zero_tolerance(settings: SpectrumSettings) -> float:

@@ -20,14 +20,15 @@ import time
 from collections import Counter
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, ValidationError, field_validator, model_serializer
 
 from pidm_bench.core.errors import BenchError
 from pidm_bench.data.api import load_test_set
-from pidm_bench.data.generate import DT, KEPT_STEPS, TRANSIENT_STEPS
+from pidm_bench.data.generate import DT, TRANSIENT_STEPS
+from pidm_bench.data.regimes import WINDOW, RegimeRow, regimes_entry, rows_for, spectrum_rows, trial_spectra
 from pidm_bench.data.splits import TEST_SPLITS
 from pidm_bench.data.store import TestSet
 from pidm_bench.science.dynamics import (
@@ -39,17 +40,19 @@ from pidm_bench.science.dynamics import (
     heuristic_class,
     kaplan_yorke_dimension,
     lyapunov_spectrum,
+    mean_divergence,
     positive_count,
     regime,
+    step_error,
     stiffness,
 )
 from pidm_bench.science.integrators import dp5_step
 from pidm_bench.systems import System, get_system
 
 METHOD = "QR (Benettin) on DP5 tangent dynamics, Jacobian by torch autograd"
-# The time span of a test window (L = 1000 samples of dt = 0.05): the window MLE's span.
-WINDOW = KEPT_STEPS * DT
 CANONICAL_STARTS = 16
+# the system notes a card carries (the analytic divergence where there is one, the time unit)
+CARD_NOTES = ("divergence", "time")
 CANONICAL_SEED = 0
 
 Regime = Literal["hyperchaotic", "chaotic", "periodic", "fixed_point", "unbounded"]
@@ -62,6 +65,22 @@ class CardError(BenchError):
 
 class _Entry(BaseModel):
     model_config = ConfigDict(extra="forbid")
+
+
+class _Optional(_Entry):
+    """An entry whose optional fields (:attr:`OPTIONAL`, added after the first cards were
+    written) are left out of the file when unset, so a card written before them reads back
+    byte for byte."""
+
+    OPTIONAL: ClassVar[tuple[str, ...]] = ()
+
+    @model_serializer(mode="wrap")
+    def _no_null_optionals(self, handler: Any) -> dict[str, Any]:
+        data = handler(self)
+        for key in self.OPTIONAL:
+            if data.get(key) is None:
+                data.pop(key, None)
+        return data
 
 
 class StiffnessEntry(_Entry):
@@ -84,19 +103,39 @@ class SettingsEntry(_Entry):
     zero_tolerance: float
 
 
-class LiteratureEntry(_Entry):
-    """A published spectrum (null where an exponent is not given) and its source."""
+class LiteratureEntry(_Optional):
+    """A published spectrum (null where an exponent is not given), its source, and where
+    given its number of positive exponents and a note."""
 
+    OPTIONAL: ClassVar[tuple[str, ...]] = ("n_positive", "note")
     exponents: list[Number]
     kaplan_yorke: Number
     source: str
+    n_positive: int | None = None
+    note: str | None = None
 
 
-class CanonicalEntry(_Entry):
+class AccuracyEntry(_Entry):
+    """How accurately the spectrum's orbits are integrated beside the data's solver: the
+    relative local error of one DP5 step of ``h`` (median and maximum over the canonical
+    orbits' states, :func:`pidm_bench.science.dynamics.step_error`) and the data solver's
+    settings (its ``rtol`` bounds the data's local error per step)."""
+
+    step_error_median: float
+    step_error_max: float
+    data_solver: str
+    data_rtol: float
+    data_atol: float
+
+
+class CanonicalEntry(_Optional):
     """The canonical parameters: the mean spectrum over the bounded starts (``stderr``
     across starts) with its positive count, Kaplan-Yorke dimension and label, each start's
-    label and exponents, and the stiffness along the bounded starts' orbits (absent from the
-    file when no start stayed bounded)."""
+    label and exponents, the stiffness along the bounded starts' orbits (absent from the
+    file when no start stayed bounded) and the time-averaged divergence of the vector field
+    along them, which the exponents sum to."""
+
+    OPTIONAL: ClassVar[tuple[str, ...]] = ("stiffness", "divergence")
 
     params: dict[str, float]
     exponents: list[Number]
@@ -108,20 +147,17 @@ class CanonicalEntry(_Entry):
     start_labels: list[Regime]
     start_exponents: list[list[Number]]
     stiffness: StiffnessEntry | None = None
-
-    @model_serializer(mode="wrap")
-    def _no_null_stiffness(self, handler: Any) -> dict[str, Any]:
-        data = handler(self)
-        if data.get("stiffness") is None:
-            data.pop("stiffness", None)
-        return data
+    divergence: Number = None
 
 
-class TrialEntry(_Entry):
+class TrialEntry(_Optional):
     """One test trajectory: its parameters, its spectrum from the first kept state (with
-    positive count, Kaplan-Yorke dimension and label), the data's heuristic label, the
-    finite-time MLE over a window's span, when it left the bound (null: never), and the
-    stiffness along the stored window."""
+    positive count, Kaplan-Yorke dimension and label), the data's tail-heuristic label
+    (``heuristic_label``, the frozen files' ``regime`` column), the finite-time MLE over a
+    window's span, when it left the bound (null: never), the stiffness along the stored
+    window and the time-averaged divergence along the spectrum's orbit."""
+
+    OPTIONAL: ClassVar[tuple[str, ...]] = ("divergence",)
 
     trial: int
     params: dict[str, Number]
@@ -134,6 +170,7 @@ class TrialEntry(_Entry):
     window_mle: Number
     escape_time: Number
     stiffness: StiffnessEntry
+    divergence: Number = None
 
 
 class SplitEntry(_Entry):
@@ -157,9 +194,12 @@ class SplitEntry(_Entry):
         return counts
 
 
-class DynamicsCard(_Entry):
+class DynamicsCard(_Optional):
     """The whole card, as ``<out>/dynamics/<system>.json`` holds it (``labels``: split ->
-    trial number as text -> the trial's spectrum label)."""
+    trial number as text -> the trial's spectrum label; ``regimes_sha256``: the regimes
+    table the trials' spectra were read from, absent where they were computed here)."""
+
+    OPTIONAL: ClassVar[tuple[str, ...]] = ("accuracy", "regimes_sha256", "notes")
 
     system: str
     title: str
@@ -171,6 +211,9 @@ class DynamicsCard(_Entry):
     splits: dict[str, SplitEntry]
     labels: dict[str, dict[str, Regime]]
     elapsed_s: float
+    accuracy: AccuracyEntry | None = None
+    regimes_sha256: str | None = None
+    notes: dict[str, str] | None = None
 
     @field_validator("splits", "labels")
     @classmethod
@@ -268,12 +311,15 @@ def _stiffness(system: System, states: np.ndarray, params: np.ndarray) -> Stiffn
 
 def _canonical_entry(system: System, spectrum: Spectrum) -> CanonicalEntry:
     """The canonical-parameter section: the mean spectrum over the bounded starts (standard
-    error across starts), each start's own label, and the stiffness along all their orbits."""
+    error across starts), each start's own label, the stiffness along all their orbits and
+    the time-averaged divergence along them."""
     bounded = ~np.isnan(spectrum.exponents).any(axis=1)
     lam = spectrum.exponents[bounded]
     mean = lam.mean(axis=0) if len(lam) else np.full(system.state_dim, np.nan)
     spread = lam.std(axis=0, ddof=1) / np.sqrt(len(lam)) if len(lam) > 1 else np.full_like(mean, np.nan)
     pooled = spectrum.orbit[bounded].reshape(-1, system.state_dim)
+    params = np.tile(system.canonical_params, (int(bounded.sum()), 1))
+    divergence = mean_divergence(system.vector_field, spectrum.orbit[bounded], params) if len(lam) else []
     return CanonicalEntry(
         params=dict(zip(system.param_names, system.canonical_params, strict=True)),
         **describe(mean, spread, spectrum.tolerance),
@@ -281,23 +327,43 @@ def _canonical_entry(system: System, spectrum: Spectrum) -> CanonicalEntry:
         start_labels=spectrum.regimes(),
         start_exponents=[_numbers(e) for e in spectrum.exponents],
         stiffness=_stiffness(system, pooled, system.canonical_params) if len(pooled) else None,
+        divergence=_number(float(np.mean(divergence))) if len(lam) else None,
     )
 
 
-def _split_entry(system: System, test_set: TestSet, spectrum: Spectrum) -> SplitEntry:
+def _accuracy(system: System, spectrum: Spectrum, h: float) -> AccuracyEntry | None:
+    """The DP5 step's local error along the canonical orbits (every 10th state) beside the
+    data solver's settings."""
+    bounded = ~np.isnan(spectrum.exponents).any(axis=1)
+    if not bounded.any():
+        return None
+    states = spectrum.orbit[bounded][:, ::10].reshape(-1, system.state_dim)
+    error = step_error(system.vector_field, states, np.asarray(system.canonical_params), h)
+    solver = system.solver
+    return AccuracyEntry(
+        step_error_median=float(np.median(error)),
+        step_error_max=float(np.max(error)),
+        data_solver=f"{solver.method} (max_step {solver.max_step:g})",
+        data_rtol=solver.rtol,
+        data_atol=solver.atol,
+    )
+
+
+def _split_entry(system: System, test_set: TestSet, rows: list[RegimeRow], tolerance: float) -> SplitEntry:
     """One test split: per-trial results (the stiffness along the stored window), label
-    counts beside the data's heuristic labels, their cross-tabulation and agreement."""
+    counts beside the data's tail-heuristic labels, their cross-tabulation and agreement."""
     trials = [
         TrialEntry(
             trial=i,
             params=dict(zip(system.param_names, _numbers(params), strict=True)),
-            **describe(spectrum.exponents[i], spectrum.stderr[i], spectrum.tolerance),
+            **describe(np.asarray(row.exponents), np.asarray(row.stderr), tolerance),
             heuristic_label=str(old),
-            window_mle=_number(spectrum.window_mle[i]),
-            escape_time=_number(spectrum.escape_time[i]),
+            window_mle=_number(row.window_mle),
+            escape_time=_number(row.escape_time),
             stiffness=_stiffness(system, test_set.states[i], params),
+            divergence=_number(row.divergence),
         )
-        for i, (params, old) in enumerate(zip(test_set.params, test_set.regimes, strict=True))
+        for i, (params, old, row) in enumerate(zip(test_set.params, test_set.tail_regimes, rows, strict=True))
     ]
     labels = [t.label for t in trials]
     heuristic = [t.heuristic_label for t in trials]
@@ -316,38 +382,59 @@ def _split_entry(system: System, test_set: TestSet, spectrum: Spectrum) -> Split
     )
 
 
+def _trial_rows(
+    name: str, test_sets: dict[str, TestSet], settings: SpectrumSettings
+) -> tuple[dict[str, list[RegimeRow]], str | None]:
+    """Each split's per-trial spectra: from the frozen regimes table where it holds the
+    system under these settings (the one label everywhere; its sha256 is returned),
+    otherwise computed here by the same function from each trial's first kept state."""
+    table = rows_for(name, settings=settings)
+    if table is not None:
+        return {split: [r for r in table if r.split == split] for split in test_sets}, regimes_entry()[
+            "sha256"
+        ]
+    rows = {}
+    for split, ts in test_sets.items():
+        spectrum = trial_spectra(name, ts.states[:, 0].astype(float), ts.params, settings)
+        rows[split] = spectrum_rows(name, split, spectrum, ts.params)
+    return rows, None
+
+
 def system_card(name: str, settings: SpectrumSettings | None = None) -> DynamicsCard:
     """The dynamics card of system ``name``: the spectrum at the canonical parameters (from
     :func:`canonical_starts`) and on every test trajectory of both splits (from its first
-    kept state with its own parameters), integrated as one batch."""
+    kept state with its own parameters; read from the regimes table where it has them)."""
     system = get_system(name)
     settings = settings or SETTINGS[name]
     started = time.perf_counter()
     test_sets = {split: load_test_set(name, split) for split in TEST_SPLITS}
     starts = canonical_starts(system, settings)
-    x0 = np.concatenate([starts] + [ts.states[:, 0] for ts in test_sets.values()])
-    params = np.concatenate(
-        [np.tile(system.canonical_params, (len(starts), 1))] + [ts.params for ts in test_sets.values()]
+    canonical = lyapunov_spectrum(
+        system.vector_field,
+        starts,
+        np.tile(system.canonical_params, (len(starts), 1)),
+        settings,
+        bound=system.amplitude_bound,
+        window=WINDOW,
     )
-    spectrum = lyapunov_spectrum(
-        system.vector_field, x0, params, settings, bound=system.amplitude_bound, window=WINDOW
-    )
-    bounds = np.cumsum([0, len(starts)] + [len(ts) for ts in test_sets.values()])
-    parts = [spectrum.subset(slice(lo, hi)) for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
+    rows, table_sha = _trial_rows(name, test_sets, settings)
     splits = {
-        split: _split_entry(system, ts, part)
-        for (split, ts), part in zip(test_sets.items(), parts[1:], strict=True)
+        split: _split_entry(system, ts, rows[split], canonical.tolerance) for split, ts in test_sets.items()
     }
     reference = LITERATURE.get(name)
+    notes = {k: v for k, v in system.notes.items() if k in CARD_NOTES}
     return DynamicsCard(
         system=name,
         title=system.title,
         state_dim=system.state_dim,
         method=METHOD,
-        settings=SettingsEntry(**asdict(settings), zero_tolerance=spectrum.tolerance),
-        canonical=_canonical_entry(system, parts[0]),
+        settings=SettingsEntry(**asdict(settings), zero_tolerance=canonical.tolerance),
+        canonical=_canonical_entry(system, canonical),
         literature=LiteratureEntry(**asdict(reference)) if reference else None,
         splits=splits,
         labels={split: {str(t.trial): t.label for t in s.trials} for split, s in splits.items()},
         elapsed_s=time.perf_counter() - started,
+        accuracy=_accuracy(system, canonical, settings.h),
+        regimes_sha256=table_sha,
+        notes=notes or None,
     )

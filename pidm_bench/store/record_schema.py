@@ -23,6 +23,18 @@ SCHEMA_VERSION = 2
 SCORED_METRICS = ("rmse", "rmse_paper")
 # how a merged submission's records were checked (``provenance.verification``); the
 # suite's own runs carry no mark
+# the probabilistic scores (``science.probabilistic``): written since issue 28, absent from
+# older records, which still load; a point estimate (``crps_kind`` point) has None for those
+# that need samples
+CRPS_KINDS = ("ensemble", "point")
+SAMPLE_METRICS = (
+    "spread_skill",
+    "ensemble_spread",
+    "ensemble_mean_rmse",
+    "coverage_50",
+    "coverage_90",
+    "rank_histogram",
+)
 SELF_REPORTED = "self-reported"
 VERIFIED = "verified"
 Verification = Literal["self-reported", "verified"]
@@ -78,7 +90,38 @@ class TrialRecord(BaseModel):
                     raise ValueError(f"a {self.status} trial needs a number for metrics.{key}, got {value!r}")
             if self.status == OK and not math.isfinite(float(self.metrics["rmse_paper"])):
                 raise ValueError("an ok trial has a non-finite metrics.rmse_paper")
+        if "crps_kind" in self.metrics:
+            _check_probabilistic(self.metrics)
         return self
+
+
+def _check_probabilistic(metrics: dict[str, Any]) -> None:
+    """Raise a ValueError naming the field unless the probabilistic scores fit their kind:
+    a number for ``crps``; for an ensemble a rank histogram of ``crps_members`` + 1 counts
+    (none where its samples were not finite and ``crps`` is NaN), for a point estimate None
+    for every score that needs samples."""
+    kind = metrics["crps_kind"]
+    if kind not in CRPS_KINDS:
+        raise ValueError(f"metrics.crps_kind is {kind!r}, expected one of {', '.join(CRPS_KINDS)}")
+    crps = metrics.get("crps")
+    if isinstance(crps, bool) or not isinstance(crps, (int, float)):
+        raise ValueError(f"metrics.crps needs a number, got {crps!r}")
+    if kind == "point":
+        given = [key for key in SAMPLE_METRICS if metrics.get(key) is not None]
+        if given:
+            raise ValueError(f"metrics.{given[0]} is set on a point estimate (crps_kind point)")
+        return
+    members, ranks = metrics.get("crps_members"), metrics.get("rank_histogram")
+    if isinstance(members, bool) or not isinstance(members, int) or members < 1:
+        raise ValueError(f"metrics.crps_members needs a positive integer, got {members!r}")
+    if ranks is None and not math.isfinite(float(crps)):  # a diverged trial's samples
+        return
+    if (
+        not isinstance(ranks, list)
+        or len(ranks) != members + 1
+        or not all(isinstance(c, int) and not isinstance(c, bool) and c >= 0 for c in ranks)
+    ):
+        raise ValueError(f"metrics.rank_histogram needs {members + 1} counts (crps_members + 1)")
 
 
 def record_problem(data: Any) -> str | None:

@@ -320,6 +320,15 @@ def records_frame(records: list[dict]) -> pd.DataFrame:
             for k, v in ((r.get("metrics") or {}).get(group) or {}).items():
                 row[f"m.{group}.{k}"] = v
         row.update({f"t.{k}": v for k, v in (r.get("timing") or {}).items()})
+        # a method's numeric per-trial counts (guidance skips, member resets ...), as d.<name>
+        diagnostics = r.get("diagnostics") or {}
+        row.update(
+            {
+                f"d.{k}": v
+                for k, v in diagnostics.items()
+                if isinstance(v, int | float) and not isinstance(v, bool)
+            }
+        )
         row["tree_clean"] = tree_clean(r)
         if (r.get("provenance") or {}).get("verification"):  # a merged submission's (column only then)
             row["verification"] = r["provenance"]["verification"]

@@ -1,9 +1,20 @@
-"""The five benchmark systems, looked up by name."""
+"""The benchmark systems, looked up by name: the paper's five (:data:`SYSTEMS`, every
+default run, table and test) and the three where the paper's premises hold
+(:data:`PREMISE_SYSTEMS`, a suite of their own)."""
 
 from __future__ import annotations
 
 from pidm_bench.core.errors import UnknownNameError
-from pidm_bench.systems import hyper5d, lorenz63, lorenz96, rabinovich_fabrikant, rossler
+from pidm_bench.systems import (
+    hindmarsh_rose,
+    hyper5d,
+    hyper_rossler,
+    lorenz63,
+    lorenz96,
+    rabinovich_fabrikant,
+    rabinovich_fabrikant_chaotic,
+    rossler,
+)
 from pidm_bench.systems.base import LyapunovSettings, SolverSettings, System
 
 SYSTEMS: dict[str, System] = {
@@ -11,14 +22,33 @@ SYSTEMS: dict[str, System] = {
     for module in (lorenz63, rossler, hyper5d, lorenz96, rabinovich_fabrikant)
 }
 SYSTEM_NAMES: tuple[str, ...] = tuple(SYSTEMS)
+# chaotic, hyperchaotic and stiff chaotic: where the paper's premises hold (issue 31)
+PREMISE_SYSTEMS: dict[str, System] = {
+    module.SYSTEM.name: module.SYSTEM
+    for module in (rabinovich_fabrikant_chaotic, hyper_rossler, hindmarsh_rose)
+}
+PREMISE_SYSTEM_NAMES: tuple[str, ...] = tuple(PREMISE_SYSTEMS)
+ALL_SYSTEM_NAMES: tuple[str, ...] = SYSTEM_NAMES + PREMISE_SYSTEM_NAMES
+_ALL: dict[str, System] = {**SYSTEMS, **PREMISE_SYSTEMS}
 
 
 def get_system(name: str) -> System:
-    """The system called ``name``; an unknown name raises a one-line error listing the valid ones."""
+    """The system called ``name`` (either suite); an unknown name raises a one-line error
+    listing the valid ones."""
     try:
-        return SYSTEMS[name]
+        return _ALL[name]
     except KeyError:
-        raise UnknownNameError("system", name, list(SYSTEMS)) from None
+        raise UnknownNameError("system", name, list(_ALL)) from None
 
 
-__all__ = ["SYSTEMS", "SYSTEM_NAMES", "LyapunovSettings", "SolverSettings", "System", "get_system"]
+__all__ = [
+    "ALL_SYSTEM_NAMES",
+    "PREMISE_SYSTEMS",
+    "PREMISE_SYSTEM_NAMES",
+    "SYSTEMS",
+    "SYSTEM_NAMES",
+    "LyapunovSettings",
+    "SolverSettings",
+    "System",
+    "get_system",
+]

@@ -60,6 +60,9 @@ class System:
     reference_mle: float | None = None
     # the channels the partial-observation protocol observes (indices into state_names)
     partial_channels: tuple[int, ...] = ()
+    # the spectrum regimes a premise system certifies on its test trajectories (its data
+    # build redraws a split that mostly leaves them); empty for the paper's five
+    premise_regimes: tuple[str, ...] = ()
     notes: dict[str, str] = field(default_factory=dict)
 
     @property

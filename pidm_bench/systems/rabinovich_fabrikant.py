@@ -39,4 +39,5 @@ SYSTEM = System(
     lambda_base=0.5,
     canonical_params=(0.14, 0.10),
     partial_channels=(0,),  # the partial-observation protocol sees x only
+    notes={"divergence": "the divergence of the vector field is the constant 2 (gamma - alpha)"},
 )

@@ -57,7 +57,7 @@ def write_site(
 # the folders whose pages only the site writes: a page there it did not write this time is from
 # an earlier render (a method since removed) and would otherwise stay linked from the index.
 # (figures/ is shared: other renderers draw there too, and an unlinked figure does no harm.)
-_OWNED = ("systems", "methods")
+_OWNED = ("systems", "methods", "dynamics")  # (dynamics/: its .html only; the cards are pidm-bench dynamics')
 
 
 def _remove_stale(out_dir: Path, written: list[Path]) -> None:

@@ -22,6 +22,7 @@ import numpy as np
 
 from pidm_bench.core.errors import BenchError
 from pidm_bench.data.generate import DT
+from pidm_bench.render.verdict import PAPER_METHOD
 
 MATPLOTLIB_MISSING = (
     "the leaderboard site draws its figures with matplotlib, which is not installed: "
@@ -58,15 +59,36 @@ def pyplot() -> Any:
     return plt
 
 
-def method_colors(methods: Sequence[str]) -> dict[str, Any]:
+# One colour per method, each of contrast at least 3:1 against the figures' white (WCAG 2.1
+# non-text contrast) and none near the truth's black; the paper's method has a colour of its
+# own, outside the palette, and is drawn heavier (``emphasised``).
+PALETTE = (
+    "#0072b2", "#d55e00", "#00875a", "#7b3fa0", "#b8860b", "#1f9bb5", "#a0522d", "#5a7d1a",
+    "#ae3ec9", "#6d6875", "#008b8b", "#3b5bdb", "#8c6d00", "#e8590c", "#2f9e44",
+)  # fmt: skip
+PAPER_COLOR = "#c8102e"
+BACKGROUND = "#ffffff"
+
+
+def method_colors(methods: Sequence[str], marked: str = PAPER_METHOD) -> dict[str, str]:
     """One colour per method, by name (the same method keeps its colour whatever its rank):
-    tab10's ten, then five dark ones of tab20b, then tab20's light ones (strong colours
-    first: they read on white)."""
-    plt = pyplot()
-    tab10, tab20b, tab20 = (plt.get_cmap(name) for name in ("tab10", "tab20b", "tab20"))
-    palette = [tab10(i) for i in range(10)] + [tab20b(i) for i in range(0, 20, 4)]
-    palette += [tab20(i) for i in range(1, 20, 2)]
-    return {m: palette[i % len(palette)] for i, m in enumerate(sorted(methods))}
+    ``marked`` (the paper's method) gets ``PAPER_COLOR``, the others ``PALETTE`` in the
+    order of their names (repeating past its end)."""
+    others = sorted(m for m in methods if m != marked)
+    colors = {m: PALETTE[i % len(PALETTE)] for i, m in enumerate(others)}
+    return colors | ({marked: PAPER_COLOR} if marked in methods else {})
+
+
+def emphasised(colors: dict[str, Any], method: str) -> bool:
+    """Whether ``method`` is the one a figure draws heavier (the paper's: its own colour)."""
+    return colors.get(method) == PAPER_COLOR
+
+
+def _bold_ticks(ticks: Any, names: Sequence[str], colors: dict[str, Any]) -> None:
+    """The tick label of the paper's method in bold and in its colour."""
+    for tick, m in zip(ticks, names, strict=False):
+        if emphasised(colors, m):
+            tick.set(fontweight="bold", color=PAPER_COLOR)
 
 
 def _plain_log(axis: Any) -> None:
@@ -119,10 +141,15 @@ def boxplot(
         medianprops={"color": "#111111", "linewidth": 1.4},
     )
     for patch, m in zip(boxes["boxes"], methods, strict=True):
-        patch.set(facecolor=colors[m], alpha=0.55, edgecolor="#333333")
+        heavy = emphasised(colors, m)
+        patch.set(
+            facecolor=colors[m], alpha=0.75 if heavy else 0.55, edgecolor="#111111" if heavy else "#333333"
+        )
+        patch.set_linewidth(2.0 if heavy else 1.0)
     for mean in boxes["means"]:
         mean.set(marker="o", markerfacecolor="white", markeredgecolor="#111111", markersize=4)
     ax.set_yticks(range(1, len(methods) + 1), [labels[m] for m in methods])
+    _bold_ticks(ax.get_yticklabels(), methods, colors)
     ax.invert_yaxis()
     if perfect:
         ax.set_xscale("symlog", linthresh=float(positive.min()) if positive.size else 1.0)
@@ -171,10 +198,16 @@ def lyapunov_bars(
     )
     for ax, split in zip(axes[0], splits, strict=True):
         shown = [values[split].get(m, np.nan) for m in methods]
-        ax.barh(range(len(methods)), np.nan_to_num(shown), color=[colors[m] for m in methods], alpha=0.8)
+        bars = ax.barh(
+            range(len(methods)), np.nan_to_num(shown), color=[colors[m] for m in methods], alpha=0.8
+        )
+        for bar, m in zip(bars, methods, strict=True):
+            if emphasised(colors, m):
+                bar.set(edgecolor="#111111", linewidth=1.6, alpha=1.0)
         if np.isfinite(truth.get(split, np.nan)):
             ax.axvline(truth[split], color=TRUTH, linewidth=1.5, label="the truth's (mean)")
         ax.set_yticks(range(len(methods)), [labels[m] for m in methods])
+        _bold_ticks(ax.get_yticklabels(), methods, colors)
         ax.set_xlabel("maximal Lyapunov exponent (1 / time unit)")
         ax.set_title(f"{title}, {split.upper()}")
     axes[0][0].invert_yaxis()
@@ -218,8 +251,11 @@ def trajectories(
     for row, m in zip(axes, methods, strict=True):
         rec = trial.reconstructions[m]
         ts, phase = row
-        ts.plot(trial.times, trial.states[:, a], color=TRUTH, linewidth=0.8, label="truth")
-        ts.plot(trial.times, rec[:, a], color=colors[m], linewidth=0.9, label="reconstruction")
+        width = 1.8 if emphasised(colors, m) else 1.2
+        ts.plot(
+            trial.times, trial.states[:, a], color=TRUTH, linewidth=0.7, linestyle=(0, (4, 2)), label="truth"
+        )
+        ts.plot(trial.times, rec[:, a], color=colors[m], linewidth=width, label="reconstruction")
         ts.plot(trial.times, trial.y[:, a], ".", color=OBSERVED, markersize=3, label="observations")
         ts.set_ylabel(trial.names[a])
         ts.set_title(labels[m], loc="left", color=colors[m], fontweight="bold")
@@ -244,15 +280,25 @@ def error_by_gap(
     """Mean error of each method against the distance to the nearest observation
     (``curves[method] = (distances, mean errors)``)."""
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(6.4, 3.8), layout="constrained")
+    fig, ax = plt.subplots(figsize=(7.6, 3.8), layout="constrained")
     for m, (distance, error) in curves.items():
-        ax.plot(distance, error, marker=".", color=colors[m], label=labels[m])
+        heavy = emphasised(colors, m)
+        ax.plot(
+            distance,
+            error,
+            marker=".",
+            color=colors[m],
+            label=labels[m],
+            linewidth=2.4 if heavy else 1.2,
+            zorder=3 if heavy else 2,
+        )
     ax.set_yscale("log")
     _plain_log(ax.yaxis)
     ax.set_xlabel(f"steps to the nearest observation (dt = {DT:g})")
     ax.set_ylabel("RMS error over the channels (physical units, log)")
     ax.set_title(title)
-    ax.legend(loc="lower right", ncols=2)
+    # beside the axes, not on the curves
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
     return _save(fig, path)
 
 
@@ -288,13 +334,17 @@ def estimates(
         low, high = ranges[name]["id"]
         ax.axhspan(low, high, color="#eeeeee", zorder=0, label="training (ID) range")
         for p in points:
+            heavy = emphasised(colors, p.method)
             ax.scatter(
                 p.truth[name],
                 p.estimate[name],
-                s=14,
+                s=24 if heavy else 14,
                 marker=markers.get(p.split, "o"),
                 color=colors[p.method],
-                alpha=0.8,
+                edgecolor="#111111" if heavy else "none",
+                linewidth=0.5,
+                alpha=0.9 if heavy else 0.7,
+                zorder=3 if heavy else 2,
                 label=f"{labels[p.method]} {p.split.upper()}",
             )
         lo = min(r[0] for r in ranges[name].values())
@@ -328,6 +378,7 @@ def accuracy_cost(costs: list[Cost], labels: dict[str, str], colors: dict[str, A
         ("reconstruct_seconds", "reconstruction seconds per trajectory (log)", "log"),
         ("fit_seconds", "fit seconds per system (symmetric log: 0 = no fit)", "symlog"),
     )
+    axes[0].invert_yaxis()  # (shared: both panels) before the labels are placed
     for ax, (attr, xlabel, scale) in zip(axes, panels, strict=True):
         drawn = [
             (getattr(c, attr), c)
@@ -337,18 +388,55 @@ def accuracy_cost(costs: list[Cost], labels: dict[str, str], colors: dict[str, A
             and (scale != "log" or getattr(c, attr) > 0)
         ]
         for x, c in drawn:
-            ax.scatter([x], [c.mean_rank], s=36, color=colors[c.method], zorder=3)
-            ax.annotate(
-                labels[c.method], (x, c.mean_rank), xytext=(4, 3), textcoords="offset points", fontsize=8
+            heavy = emphasised(colors, c.method)
+            ax.scatter(
+                [x],
+                [c.mean_rank],
+                s=70 if heavy else 36,
+                color=colors[c.method],
+                edgecolor="#111111" if heavy else "none",
+                zorder=4 if heavy else 3,
             )
         if drawn:  # (a log axis needs a positive value to show)
             ax.set_xscale(scale, **({"linthresh": 1.0} if scale == "symlog" else {}))
             _plain_log(ax.xaxis)
         ax.set_xlabel(xlabel)
+        _labels(ax, [(x, c.mean_rank, labels[c.method], emphasised(colors, c.method)) for x, c in drawn])
     axes[0].set_ylabel("mean rank over the conditions (1 = best)")
-    axes[0].invert_yaxis()
     fig.suptitle("Accuracy against cost (up and to the left is better)")
     return _save(fig, path)
+
+
+LABEL_POINTS = 8.0  # the font size of point labels (points)
+
+
+def _labels(ax: Any, points: list[tuple[float, float, str, bool]]) -> None:
+    """A label beside each point, moved down (with a leader line) past any label already
+    placed that it would overlap: two methods at nearly the same place stay readable."""
+    ax.autoscale_view()
+    to_points = 72.0 / ax.figure.dpi
+    placed: list[tuple[float, float, float, float]] = []  # boxes in display points
+    height = LABEL_POINTS * 1.25
+    for x, y, text, heavy in sorted(points, key=lambda p: (p[1], p[0])):
+        px, py = (v * to_points for v in ax.transData.transform((x, y)))
+        width = 0.6 * LABEL_POINTS * len(text)
+        dy = 3.0
+        while any(
+            px + 4 < b[2] and b[0] < px + 4 + width and py + dy < b[3] and b[1] < py + dy + height
+            for b in placed
+        ):
+            dy -= height
+        placed.append((px + 4, py + dy, px + 4 + width, py + dy + height))
+        ax.annotate(
+            text,
+            (x, y),
+            xytext=(4, dy),
+            textcoords="offset points",
+            fontsize=LABEL_POINTS,
+            fontweight="bold" if heavy else "normal",
+            color=PAPER_COLOR if heavy else "#222222",
+            arrowprops={"arrowstyle": "-", "color": "#888888", "linewidth": 0.6} if dy < 0 else None,
+        )
 
 
 def ablation_curve(
@@ -370,4 +458,41 @@ def ablation_curve(
     ax.set_ylabel("mean RMSE, ID trials (physical units, log)")
     ax.set_title(title)
     ax.legend(loc="best", ncols=2)
+    return _save(fig, path)
+
+
+def critical_difference(
+    mean_ranks: dict[str, float],
+    groups: list[list[str]],
+    cd: float,
+    labels: dict[str, str],
+    colors: dict[str, Any],
+    title: str,
+    path: Path,
+) -> Path:
+    """The critical-difference diagram, one row per method (best mean rank at the top): its
+    mean rank as a dot with a bar of half the critical difference either side (two methods
+    whose bars overlap are not told apart), and one vertical line per tied group on the
+    right, spanning its methods."""
+    plt = pyplot()
+    methods = list(mean_ranks)
+    k = len(methods)
+    fig, ax = plt.subplots(figsize=(6.4, 1.2 + 0.32 * k), layout="constrained")
+    for i, m in enumerate(methods):
+        heavy = emphasised(colors, m)
+        r = mean_ranks[m]
+        ax.plot([r - cd / 2, r + cd / 2], [i, i], color=colors[m], linewidth=3.0 if heavy else 1.6, alpha=0.6)
+        ax.plot([r], [i], "o", color=colors[m], markersize=7 if heavy else 5, markeredgecolor="#111111")
+    right = k + 0.6
+    for j, g in enumerate(groups):
+        rows = [methods.index(m) for m in g]
+        x = right + 0.35 * j
+        ax.plot([x, x], [min(rows) - 0.2, max(rows) + 0.2], color="#333333", linewidth=2.2)
+    ax.set_yticks(range(k), [labels.get(m, m) for m in methods])
+    _bold_ticks(ax.get_yticklabels(), methods, colors)
+    ax.set_ylim(k - 0.5, -0.5)
+    ax.set_xlim(0.5, right + 0.35 * max(len(groups), 1))
+    ax.set_xticks(range(1, k + 1))
+    ax.set_xlabel(f"mean rank over the conditions (1 = best); bars: ± CD/2, CD = {cd:.2f}")
+    ax.set_title(title)
     return _save(fig, path)

@@ -1,5 +1,8 @@
-"""The index (``index.html``): one paragraph on what the task is, the summary leaderboard,
-the verdict on the paper's claims, and a link to every page.
+"""The index (``index.html``): the headline (what the benchmark asks, who wins without the
+truth, where the paper's method ranks, how many of the paper's claims hold), one paragraph
+on the task, the caveats and the marks every number is read with, the summary leaderboard,
+the tied groups of the mean ranks, the verdict on the paper's claims, the downloads, the
+run's provenance, how to cite, and a link to every page.
 
 The index's sections are kept as JSON (``site.json``) and rendered by
 ``pidm_bench.render.formats.write_index``, which every render command calls after writing
@@ -12,13 +15,17 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pidm_bench.render.site.figures as figures
 from pidm_bench.data.protocols import get_protocol
 from pidm_bench.render.formats import ASSETS, SITE_DATA, HtmlTable, write_index
+from pidm_bench.render.grading import TONE, rule_notes
+from pidm_bench.render.site.about import about, downloads, write_trials_csv
+from pidm_bench.render.site.front import ICONS, LEGEND, caveats, headline
 from pidm_bench.render.site.inputs import SiteInputs
-from pidm_bench.render.site.leaderboard import summary_table
-from pidm_bench.render.site.page import Link, Links, Section, Table, Text
-from pidm_bench.render.verdict import HEADERS, verdict_rows
-from pidm_bench.science.statistics import ALPHA
+from pidm_bench.render.site.leaderboard import TIE_NOTE, summary_table
+from pidm_bench.render.site.page import Figure, Figures, Link, Links, Notes, Section, Table, Text, sized
+from pidm_bench.render.site.ranks import RankTest, rank_test
+from pidm_bench.render.verdict import HEADERS, Claim, evaluate, tally_text
 from pidm_bench.store.dynamics_card import load_cards
 from pidm_bench.systems import get_system
 
@@ -50,11 +57,12 @@ def task_paragraph(inputs: SiteInputs) -> str:
 VERDICT_COLUMNS = ["claim of the paper", "verdict", "effect (95% CI)", "what we test", "where", "shown in"]
 
 
-def verdict_table(inputs: SiteInputs) -> HtmlTable:
+def verdict_table(inputs: SiteInputs, claims: list[Claim]) -> tuple[HtmlTable, str]:
     """The verdict of ``pidm_bench.render.verdict``, its columns in the order of
-    ``VERDICT_COLUMNS`` (any others after them); "shown in" links the page it names where
-    that page is in the site."""
-    rows = verdict_rows(inputs.frame, inputs.ablation, load_cards(inputs.out_dir))
+    ``VERDICT_COLUMNS`` (any others after them), and its tally in one sentence; "shown in"
+    links the page it names where that page is in the site; each row carries its grade's
+    tone (``data-tone``: the colour of its verdict cell)."""
+    rows = [c.row() for c in claims]
     headers = [h for h in VERDICT_COLUMNS if h in HEADERS] + [h for h in HEADERS if h not in VERDICT_COLUMNS]
     rows = [[row[HEADERS.index(h)] for h in headers] for row in rows]
 
@@ -63,34 +71,92 @@ def verdict_table(inputs: SiteInputs) -> HtmlTable:
         return page if header == "shown in" and cell and (inputs.out_dir / page).is_file() else None
 
     hrefs = [[link(h, cell) for h, cell in zip(headers, row, strict=True)] for row in rows]
-    return HtmlTable(headers, rows, hrefs=hrefs)
+    verdict = headers.index("verdict")
+    for row, claim in zip(rows, claims, strict=True):
+        if claim.verdict in ICONS:
+            row[verdict] = f"{ICONS[claim.verdict]} {row[verdict]}"
+    tones = [{"tone": TONE.get(c.verdict, "neutral")} for c in claims]
+    return HtmlTable(headers, rows, hrefs=hrefs, row_data=tones, caption="The paper's claims, graded"), (
+        f"The paper's {len(claims)} claims, graded: {tally_text(claims)}."
+    )
+
+
+def ranks_section(inputs: SiteInputs, test: RankTest | None) -> Section:
+    """The critical-difference diagram of the mean ranks, and the tied groups in words."""
+    if test is None:
+        return Section("ranks", "Which mean ranks differ", [])
+    path = figures.critical_difference(
+        test.mean_ranks,
+        test.groups,
+        test.cd,
+        inputs.labels,
+        figures.method_colors(inputs.methods),
+        "Mean ranks and the groups the conditions cannot tell apart",
+        inputs.out_dir / "figures" / "critical-difference.svg",
+    )
+    caption = (
+        f"Friedman test over the {test.conditions} conditions (p = {test.friedman_p:.2g}), then the Nemenyi "
+        f"post-hoc test at {test.alpha:g}: critical difference CD = {test.cd:.2f} mean ranks. Why: the "
+        "conditions are the independent blocks and their RMSEs have no common scale, so only ranks within a "
+        "condition compare; Nemenyi tests every pair at once. Methods whose bars overlap, and each black "
+        f"line on the right, are statistically tied. With {test.conditions} conditions the test is coarse: "
+        "tied means not told apart here, not equal."
+    )
+    groups = [", ".join(g) for g in test.groups]
+    figure = Figure(
+        path.relative_to(inputs.out_dir).as_posix(),
+        "Critical-difference diagram of the methods' mean ranks over the conditions",
+        caption,
+    )
+    return Section(
+        "ranks",
+        "Which mean ranks differ",
+        [Figures([figure]), Notes([f"Tied group {i + 1}: {g}." for i, g in enumerate(groups)])],
+    )
 
 
 def write_index_page(inputs: SiteInputs) -> list[Path]:
-    """``site.json`` and the index rendered from it; returns their paths and the shared files'."""
+    """``site.json`` and the index rendered from it; returns their paths, the per-trial CSV,
+    the rank figure's and the shared files'."""
     out = inputs.out_dir
-    sections = []
+    data: dict = {"intro": task_paragraph(inputs)}
+    written: list[Path] = []
     if not inputs.stats.empty:
-        verdict = verdict_table(inputs)
+        cards = load_cards(out)
+        claims = evaluate(inputs.frame, inputs.ablation, cards)
+        test = rank_test(inputs.stats)
+        verdict, headline_text = verdict_table(inputs, claims)
+        data["headline"] = headline(inputs, claims, test)
+        data["caveats"] = caveats(cards)
+        data["legend"] = [list(m) for m in LEGEND]
         notes = [
-            "Effect sizes: ratio of mean RMSE over the same trials (< 1: the first method is more "
-            "accurate) with a paired bootstrap 95% CI; 'better' needs the CI below 1 and the paired "
-            f"Wilcoxon test (Holm-adjusted within the claim) below {ALPHA:g}. The reproduction report sets "
-            "each of the paper's numbers beside ours (pidm-bench compare-paper)."
+            *rule_notes(),
+            "The reproduction report sets each of the paper's numbers beside ours "
+            "(pidm-bench compare-paper).",
         ]
+        ranks = ranks_section(inputs, test)
+        written += [out / f.src for b in ranks.blocks if isinstance(b, Figures) for f in b.figures]
+        written.append(write_trials_csv(inputs))
         sections = [
             Section(
                 "leaderboard",
                 "Leaderboard",
                 [
-                    Table(summary_table(inputs)),
+                    Table(summary_table(inputs), [TIE_NOTE]),
                     Links([Link("leaderboard.html", "the leaderboard page: notes, cost and ablation")]),
                 ],
             ),
-            Section("verdict", "Verdict: the paper's claims on these trials", [Table(verdict, notes)]),
+            ranks,
+            Section(
+                "verdict",
+                "Verdict: the paper's claims on these trials",
+                [Text(headline_text), Table(verdict, notes)],
+            ),
+            downloads(inputs),
+            *about(inputs),
         ]
     else:
         sections = [Section("leaderboard", "Leaderboard", [Text("No results yet.")])]
-    data = {"intro": task_paragraph(inputs), "sections": [s.as_dict() for s in sections]}
+    data["sections"] = [sized(s.as_dict(), out) for s in sections if s.blocks]
     (out / SITE_DATA).write_text(json.dumps(data, indent=1, ensure_ascii=False) + "\n", encoding="utf-8")
-    return [out / SITE_DATA, write_index(out), *[out / a for a in ASSETS]]
+    return [out / SITE_DATA, *written, write_index(out), *[out / a for a in ASSETS]]

@@ -27,7 +27,7 @@ from pidm_bench.science.statistics import summarise
 from pidm_bench.store.dynamics_card import card_path, load_card
 from pidm_bench.store.reconstructions import read_reconstructions, reconstructions_dir
 from pidm_bench.store.results import SCORE, Records, latest, load_records, records_frame, results_file
-from pidm_bench.systems import SYSTEM_NAMES
+from pidm_bench.systems import SYSTEM_NAMES, get_system
 
 _ABLATION = re.compile(r"^(?P<method>.+)@lambda=(?P<value>[-+0-9.eE]+)$")
 
@@ -62,6 +62,20 @@ class SiteInputs:
             return {}
         marks = self.stats.groupby("method").agg(oracle=("oracle", "any"), dirty=("dirty", "sum"))
         return {m: _method_label(m, bool(r.oracle), bool(r.dirty)) for m, r in marks.iterrows()}
+
+    @cached_property
+    def method_data(self) -> dict[str, dict[str, str]]:
+        """What the page's filters read of each method (``data-*`` of its rows): whether it is
+        an oracle, and whether it learns a model (its records report trainable parameters)."""
+        if self.stats.empty:
+            return {}
+        oracle = self.stats.groupby("method")["oracle"].any()
+        sizes = self.frame.get("t.parameters", pd.Series(np.nan, index=self.frame.index))
+        learned = (sizes.fillna(0).astype(float) > 0).groupby(self.frame.method).any()
+        return {
+            m: {"oracle": str(int(bool(oracle[m]))), "learned": str(int(bool(learned.get(m, False))))}
+            for m in oracle.index
+        }
 
     @cached_property
     def mean_ranks(self) -> pd.Series:
@@ -108,6 +122,22 @@ class SiteInputs:
 def method_label(cell: str) -> str:
     """The method a leaderboard label names: the label without its marks (" †", " ‡")."""
     return cell.split(" ", 1)[0]
+
+
+def condition_data(system: str, split: str) -> dict[str, str]:
+    """The ``data-*`` the page's filters read of a condition's row or column: the system's
+    title and the split as the site names them."""
+    return {"system": get_system(system).title, "split": split_name(split)}
+
+
+def split_name(split: str) -> str:
+    """A split as the site names it: ID, OOD."""
+    return split.upper()
+
+
+def condition_name(system: str, split: str) -> str:
+    """A condition as the site names it: 'Lorenz (3D) ID'."""
+    return f"{get_system(system).title} {split_name(split)}"
 
 
 def slug(name: str) -> str:
@@ -180,6 +210,7 @@ class TuningStudy:
     finished: bool | None
     best: str
     score: float | None
+    overrides: dict[str, Any] = field(default_factory=dict)
 
 
 def tuning_studies(results_dir: Path, method: str) -> list[TuningStudy]:
@@ -210,6 +241,7 @@ def tuning_studies(results_dir: Path, method: str) -> list[TuningStudy]:
                 else f"trial {best.get('number')}: "
                 + ", ".join(f"{k} = {json.dumps(v)}" for k, v in (overrides or {}).items()),
                 score=best.get("score"),
+                overrides=dict(overrides or {}),
             )
         )
     return studies

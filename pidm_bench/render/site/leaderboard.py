@@ -18,8 +18,18 @@ import pandas as pd
 import pidm_bench.render.site.figures as figures
 from pidm_bench.render.formats import MISSING, HtmlTable, fmt, write_table
 from pidm_bench.render.leaderboard import CONDITIONS, condition_rows, summary_rows
-from pidm_bench.render.site.inputs import SiteInputs, ablation_curves, method_label, slug
+from pidm_bench.render.site.inputs import (
+    SiteInputs,
+    ablation_curves,
+    condition_data,
+    condition_name,
+    method_label,
+    slug,
+)
 from pidm_bench.render.site.page import Figure, Figures, Link, Links, Notes, Section, Table, write_page
+from pidm_bench.render.site.ranks import rank_test
+from pidm_bench.render.verdict import PAPER_METHOD
+from pidm_bench.systems import get_system
 
 # the columns of the condition tables whose lowest value is the best
 _LOWEST = ("RMSE mean ± std", "median", "rank", "diverged", "failed", "MAPE % (mean)")
@@ -28,8 +38,8 @@ COST_HEADERS = [
     "fit s per system (mean)",
     "fit s (slowest system)",
     "reconstruct s per trajectory",
-    "parameters",
-    "peak memory MB",
+    "parameters (largest model)",
+    "peak memory MB (largest)",
     "mean rank",
     "device",
 ]
@@ -37,9 +47,10 @@ COST_NOTES = [
     "Fit: wall seconds to fit one system's model, as measured when it was fitted (a model loaded from "
     "the cache or shipped with the package keeps that time); 0 for a method that learns nothing.",
     "Reconstruct: the wall time of a batch divided by its size, mean over every trial.",
-    "Parameters: trainable parameters of the method's model; peak memory: the peak resident memory of "
-    f"the method's worker process. {MISSING}: not recorded (records made before these fields, or a "
-    "method without a model).",
+    "Parameters: trainable parameters of the method's model, the largest of its per-system models (the "
+    "system in brackets: Lorenz-96's 20 channels make the widest); peak memory: the largest peak resident "
+    f"memory of the method's worker process, over the systems. {MISSING}: not recorded (records made "
+    "before these fields, or a method without a model).",
     "Times are from the machine and device in each record's provenance (the method's page names them).",
 ]
 
@@ -63,12 +74,76 @@ def without(headers: list[str], rows: list[list[str]], *names: str) -> tuple[lis
     return [headers[i] for i in keep], [[row[i] for i in keep] for row in rows]
 
 
+def method_table(
+    inputs: SiteInputs,
+    headers: list[str],
+    rows: list[list[str]],
+    best: dict[str, str],
+    column_data: dict[str, dict[str, str]] | None = None,
+) -> HtmlTable:
+    """A table of one method per row (its label first): each name links its page, the
+    paper's method is marked, and each row carries what the filters read (oracle, learned)."""
+    return HtmlTable(
+        headers,
+        rows,
+        best,
+        _linked(rows, 0, lambda c: method_href(method_label(c))),
+        marked=PAPER_METHOD,
+        row_data=[inputs.method_data.get(method_label(r[0]), {}) for r in rows],
+        column_data=column_data or {},
+    )
+
+
 def summary_table(inputs: SiteInputs) -> HtmlTable:
-    """Methods by mean rank, one column per condition (mean ± std RMSE)."""
+    """Methods by mean rank, one column per condition (mean ± std RMSE), each condition
+    named as the site names it."""
     headers, rows = summary_rows(inputs.stats)
-    best = {"mean rank": "min", "beats the floor": "max", "failed": "min", "diverged": "min"}
-    best |= {f"{system} {split}": "min" for system, split in CONDITIONS if f"{system} {split}" in headers}
-    return HtmlTable(headers, rows, best, _linked(rows, 0, lambda c: method_href(method_label(c))))
+    headers, rows = with_tie_groups(inputs, headers, rows)
+    names = {f"{system} {split}": (system, split) for system, split in CONDITIONS}
+    columns = {condition_name(*names[h]): condition_data(*names[h]) for h in headers if h in names}
+    headers = [condition_name(*names[h]) if h in names else h for h in headers]
+    headers, rows, steady = without_steady(headers, rows)
+    best = {"mean rank": "min", "failed": "min", "diverged": "min"} | {h: "min" for h in columns}
+    table = method_table(inputs, headers, rows, {h: v for h, v in best.items() if h in headers}, columns)
+    table.caption = "Methods by mean rank over the conditions" + steady
+    return table
+
+
+# columns left out of a table where every row holds the same value (its caption says the value)
+STEADY = ("failed", "diverged", "n")
+
+
+def without_steady(headers: list[str], rows: list[list[str]]) -> tuple[list[str], list[list[str]], str]:
+    """The table without the columns of ``STEADY`` that hold one value in every row, and the
+    words that say it ("; every method: failed 0/300, diverged 0/300"; "" where none)."""
+    steady = [h for h in STEADY if h in headers and len({r[headers.index(h)] for r in rows}) == 1 and rows]
+    said = ", ".join(f"{h} {rows[0][headers.index(h)]}" for h in steady)
+    headers, rows = without(headers, rows, *steady)
+    return headers, rows, f"; every method: {said}" if said else ""
+
+
+TIE_HEADER = "tied groups (Nemenyi)"
+TIE_NOTE = (
+    f"{TIE_HEADER}: methods that share a letter are not told apart by their mean ranks over the "
+    "conditions (Friedman test, then Nemenyi's critical difference; the index draws the diagram)."
+)
+
+
+def with_tie_groups(
+    inputs: SiteInputs, headers: list[str], rows: list[list[str]]
+) -> tuple[list[str], list[list[str]]]:
+    """The summary with a column after the mean rank: the letter of every tied group a
+    method is in (a: the group of the best ranks), a letter of its own where it ties none."""
+    test = rank_test(inputs.stats)
+    if test is None or "mean rank" not in headers:
+        return headers, rows
+    groups = list(test.groups)
+    groups += [[m] for m in test.mean_ranks if not any(m in g for g in groups)]
+    groups.sort(key=lambda g: min(test.mean_ranks[m] for m in g))
+    letters = {m: "".join(chr(ord("a") + i) for i, g in enumerate(groups) if m in g) for m in test.mean_ranks}
+    at = headers.index("mean rank") + 1
+    rows = [[*r[:at], letters.get(method_label(r[0]), MISSING), *r[at:]] for r in rows]
+    return [*headers[:at], TIE_HEADER, *headers[at:]], rows
 
 
 def condition_table(inputs: SiteInputs, system: str, split: str) -> HtmlTable:
@@ -76,8 +151,13 @@ def condition_table(inputs: SiteInputs, system: str, split: str) -> HtmlTable:
     headers, rows = without(
         *condition_rows(inputs.condition(system, split), inputs.reference), "system", "split"
     )
+    headers, rows, steady = without_steady(headers, rows)
     best = {h: "min" for h in _LOWEST if h in headers}
-    return HtmlTable(headers, rows, best, _linked(rows, 0, lambda c: method_href(method_label(c))))
+    table = method_table(inputs, headers, rows, best)
+    table.caption = f"{condition_name(system, split)}: methods by rank{steady}"
+    # each row is of this condition too: the filters' system and split choices reach it
+    table.row_data = [{**data, **condition_data(system, split)} for data in table.row_data or []]
+    return table
 
 
 def costs(inputs: SiteInputs) -> list[figures.Cost]:
@@ -112,10 +192,12 @@ def _per_system(g: pd.DataFrame, column: str) -> pd.Series:
 
 
 def _largest(g: pd.DataFrame, column: str, digits: int) -> str:
+    """The largest value of a column over the method's records, and the system it came from."""
     if column not in g or g[column].isna().all():
         return MISSING
-    value = float(np.nanmax(g[column].to_numpy(dtype=float)))
-    return f"{value:.0f}" if digits == 0 else fmt(value, digits)
+    row = g.loc[g[column].astype(float).idxmax()]
+    value = float(row[column])
+    return (f"{value:.0f}" if digits == 0 else fmt(value, digits)) + f" ({row['system']})"
 
 
 def cost_rows(inputs: SiteInputs) -> list[list[str]]:
@@ -159,12 +241,7 @@ def write_leaderboard_pages(inputs: SiteInputs, ablation: dict[str, Figure]) -> 
     paths += write_table(
         out, "leaderboard_cost", "pidm-bench cost", COST_HEADERS, rows, COST_NOTES, html=False
     )
-    cost = HtmlTable(
-        COST_HEADERS,
-        rows,
-        {h: "min" for h in COST_HEADERS[1:7]},
-        _linked(rows, 0, lambda c: method_href(method_label(c))),
-    )
+    cost = method_table(inputs, COST_HEADERS, rows, {h: "min" for h in COST_HEADERS[1:7]})
     paths.append(
         write_page(
             out,
@@ -179,9 +256,9 @@ def write_leaderboard_pages(inputs: SiteInputs, ablation: dict[str, Figure]) -> 
             [Link("leaderboard.html", "leaderboard")],
         )
     )
-    systems = [Link(system_href(s), s) for s in inputs.systems]
+    systems = [Link(system_href(s), get_system(s).title) for s in inputs.systems]
     sections = [
-        Section("summary", "Summary", [Table(summary_table(inputs))]),
+        Section("summary", "Summary", [Table(summary_table(inputs), [TIE_NOTE])]),
         Section(
             "conditions",
             "By condition",
@@ -204,10 +281,10 @@ def write_leaderboard_pages(inputs: SiteInputs, ablation: dict[str, Figure]) -> 
     by_condition = [
         Section(
             f"{system}-{split}",
-            f"{system} {split.upper()}",
+            condition_name(system, split),
             [
                 Table(condition_table(inputs, system, split)),
-                Links([Link(system_href(system), f"the {system} page")]),
+                Links([Link(system_href(system), f"the {get_system(system).title} page")]),
             ],
         )
         for system in inputs.systems

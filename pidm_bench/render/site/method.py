@@ -11,6 +11,7 @@ the systems it holds for rather than picking one.
 from __future__ import annotations
 
 import json
+import math
 import shutil
 from collections.abc import Callable
 from pathlib import Path
@@ -20,12 +21,23 @@ import numpy as np
 import pandas as pd
 
 from pidm_bench.render.formats import MISSING, HtmlTable, fmt, mean_std
+from pidm_bench.render.guidance import HEADERS as GUIDANCE_HEADERS
+from pidm_bench.render.guidance import NOTE as GUIDANCE_NOTE
+from pidm_bench.render.guidance import guidance_rows
 from pidm_bench.render.leaderboard import CONDITIONS, condition_rows
-from pidm_bench.render.site.inputs import SiteInputs, TuningStudy, slug, tuning_studies
+from pidm_bench.render.site.about import records_links
+from pidm_bench.render.site.inputs import (
+    SiteInputs,
+    TuningStudy,
+    condition_data,
+    slug,
+    split_name,
+    tuning_studies,
+)
 from pidm_bench.render.site.leaderboard import system_href, without
-from pidm_bench.render.site.page import Block, Figure, Figures, Link, Section, Table, Text, write_page
+from pidm_bench.render.site.page import Block, Figure, Figures, Link, Links, Section, Table, Text, write_page
 from pidm_bench.store.results import tree_clean
-from pidm_bench.systems import SYSTEM_NAMES
+from pidm_bench.systems import SYSTEM_NAMES, get_system
 
 
 def write_method_page(inputs: SiteInputs, method: str, ablation: Figure | None) -> list[Path]:
@@ -37,11 +49,13 @@ def write_method_page(inputs: SiteInputs, method: str, ablation: Figure | None) 
     sections = [
         Section("card", "Card", [Table(HtmlTable(["field", "value"], card_rows(records), sortable=False))]),
         Section("configuration", f"Configuration ({inputs.profile} profile)", [configuration(records)]),
-        Section("tuning", "Tuning", [tuning(studies, method)]),
+        Section("tuning", "Tuning", [tuning(studies, method, inputs.method_records(method))]),
         Section("cost", "Cost", [cost(inputs, method)]),
         Section("results", "Results on every condition", [results(inputs, method)]),
+        Section("guidance", "Guidance health", guidance(inputs, method)),
         Section("estimates", "Parameter estimates", estimates(inputs, method)),
         Section("ablation", "Ablation", [Figures([ablation])] if ablation else []),
+        Section("records", "Records", [Links(found)] if (found := records_links(inputs, method)) else []),
     ]
     oracle = " It is an oracle: it is handed the true parameters." if any(map(_oracle, records)) else ""
     intro = f"{method}: what it is, how it ran and how it did, from its {len(records)} records.{oracle}"
@@ -130,7 +144,40 @@ def configuration(records: list[dict[str, Any]]) -> Block:
     )
 
 
-def tuning(studies: list[TuningStudy], method: str) -> Block:
+def run_differs(study: TuningStudy, records: list[dict[str, Any]]) -> str:
+    """How the configuration the records of the study's system ran with differs from the
+    study's best trial: each setting the run changed, tuned value then the run's; "as tuned"
+    where none differs; "—" where the records name no configuration."""
+    configs = [
+        (r.get("provenance") or {}).get("config")
+        for r in records
+        if r.get("system") == study.system and (r.get("provenance") or {}).get("config")
+    ]
+    if not configs or not study.overrides:
+        return MISSING
+    ran = configs[0]
+    changed = [
+        f"{key} {_setting(value)} tuned, {_setting(ran.get(key))} run"
+        for key, value in study.overrides.items()
+        if not _same(ran.get(key), value)
+    ]
+    return "differs: " + "; ".join(changed) if changed else "as tuned"
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Two settings alike: numbers to three significant figures (a profile rounds what it
+    took from a study), anything else exactly."""
+    numbers = (int, float)
+    if isinstance(a, numbers) and isinstance(b, numbers) and not isinstance(a, bool):
+        return math.isclose(float(a), float(b), rel_tol=1e-3)
+    return json.dumps(a) == json.dumps(b)
+
+
+def _setting(value: Any) -> str:
+    return f"{value:.3g}" if isinstance(value, float) else json.dumps(value)
+
+
+def tuning(studies: list[TuningStudy], method: str, records: list[dict[str, Any]] | None = None) -> Block:
     if not studies:
         return Text(
             f"No tuning study of {method} beside the results (tuning/{method}-<system>.json; "
@@ -141,12 +188,26 @@ def tuning(studies: list[TuningStudy], method: str) -> Block:
     for s in studies:
         states = ", ".join(f"{k} {v}" for k, v in sorted(s.states.items()))
         finished = {True: "", False: " (not finished)", None: ""}[s.finished]
-        rows.append([s.system, f"{s.trials}{finished}", states, s.best, fmt(s.score, 4), s.path.name])
-        hrefs.append([system_href(s.system), None, None, None, None, f"tuning/{s.path.name}"])
-    headers = ["system", "trials", "states", "best trial", "validation score", "study"]
+        ran = run_differs(s, records or [])
+        rows.append([s.system, f"{s.trials}{finished}", states, s.best, fmt(s.score, 4), ran, s.path.name])
+        hrefs.append([system_href(s.system), None, None, None, None, None, f"tuning/{s.path.name}"])
+    headers = [
+        "system",
+        "trials",
+        "states",
+        "best trial",
+        "validation score",
+        "the run's configuration",
+        "study",
+    ]
     return Table(
         HtmlTable(headers, rows, {"validation score": "min"}, hrefs),
-        ["Validation score: mean RMSE over held-out validation trials (never the test files)."],
+        [
+            "Validation score: mean RMSE over held-out validation trials (never the test files).",
+            "The run's configuration: the settings of the best trial the recorded run did not use (from "
+            "the records' provenance), the tuned value beside the one that ran; a study is advice, and the "
+            "method's configuration for the profile decides what runs.",
+        ],
     )
 
 
@@ -208,12 +269,28 @@ def results(inputs: SiteInputs, method: str) -> Block:
         *condition_rows(inputs.stats[inputs.stats.method == method], inputs.reference), "method"
     )
     hrefs = [[system_href(r[0]) if j == 0 else None for j in range(len(r))] for r in rows]
+    data = [condition_data(r[0], r[1]) for r in rows]
+    rows = [[get_system(r[0]).title, split_name(r[1]), *r[2:]] for r in rows]  # named as the site names them
     total = inputs.stats.groupby(["system", "split"]).size()
     notes = [
         f"rank: among the {int(total.max())} methods of a condition; last column: paired Wilcoxon test "
         f"against {inputs.reference}, Holm-adjusted within the condition."
     ]
-    return Table(HtmlTable(headers, rows, hrefs=hrefs), notes)
+    return Table(HtmlTable(headers, rows, hrefs=hrefs, row_data=data), notes)
+
+
+def guidance(inputs: SiteInputs, method: str) -> list[Block]:
+    """How often the method's guidance was dropped, per system (only a method that counts it)."""
+    rows = guidance_rows(inputs.frame[inputs.frame.method == method])
+    if not rows:
+        return []
+    headers, rows = without(GUIDANCE_HEADERS, rows, "method")
+    return [
+        Table(
+            HtmlTable(headers, rows, hrefs=[[system_href(r[0]), *[None] * (len(r) - 1)] for r in rows]),
+            [GUIDANCE_NOTE],
+        )
+    ]
 
 
 def estimates(inputs: SiteInputs, method: str) -> list[Block]:

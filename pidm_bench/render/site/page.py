@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pidm_bench.render.formats import HtmlTable, render_page
+from pidm_bench.render.formats import HtmlTable, render_page, svg_size
 
 
 @dataclass
@@ -34,11 +34,22 @@ class Table:
 
 @dataclass
 class Figure:
-    """An image: ``src`` relative to the site's root."""
+    """An image: ``src`` relative to the site's root; its size in CSS pixels (0: unknown),
+    filled from the SVG by ``sized`` so that the page reserves its place before it loads."""
 
     src: str
     alt: str
     caption: str
+    width: int = 0
+    height: int = 0
+
+
+def sized(section: dict[str, Any], site_root: Path) -> dict[str, Any]:
+    """A section (``Section.as_dict``) whose figures carry their size."""
+    for block in section["blocks"]:
+        for f in block.get("figures", []) if block["kind"] == "figures" else []:
+            f["width"], f["height"] = svg_size(site_root / f["src"])
+    return section
 
 
 @dataclass
@@ -109,6 +120,6 @@ def write_page(
         "page.html.j2",
         title=title,
         intro=intro,
-        contents=[s.as_dict() for s in sections if s.blocks],
+        contents=[sized(s.as_dict(), site_root) for s in sections if s.blocks],
         crumbs=[asdict(c) for c in crumbs or []],
     )

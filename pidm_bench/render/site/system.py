@@ -24,7 +24,7 @@ from pidm_bench.data.splits import TEST_SPLITS
 from pidm_bench.data.store import TestSet
 from pidm_bench.render.aggregate import truth_mle
 from pidm_bench.render.formats import HtmlTable, fmt
-from pidm_bench.render.site.inputs import SiteInputs, nearest_observation, read_card
+from pidm_bench.render.site.inputs import SiteInputs, nearest_observation, read_card, split_name
 from pidm_bench.render.site.leaderboard import condition_table
 from pidm_bench.render.site.page import (
     Block,
@@ -154,7 +154,7 @@ class SystemPage:
         if card.regimes:
             regimes = sorted({r for counts in card.regimes.values() for r in counts})
             rows = [
-                [split.upper(), *[str(c.get(r, 0)) for r in regimes]] for split, c in card.regimes.items()
+                [split_name(split), *[str(c.get(r, 0)) for r in regimes]] for split, c in card.regimes.items()
             ]
             blocks.append(
                 Table(
@@ -162,11 +162,30 @@ class SystemPage:
                     ["Regime of each test trajectory, from its own Lyapunov spectrum."],
                 )
             )
-        if blocks and (self.inputs.out_dir / "dynamics" / f"{name}.md").is_file():
-            blocks.append(Links([Link(f"dynamics/{name}.md", "the full dynamics card (Markdown)")]))
-        elif card.markdown:
-            blocks.append(Pre(card.markdown))
+        if card.markdown:
+            self.written.append(self.dynamics_page(blocks, card.markdown))
+            blocks.append(Links([Link(f"dynamics/{name}.html", "the full dynamics card")]))
         return Section("dynamics", "Dynamics", blocks)
+
+    def dynamics_page(self, blocks: list[Block], markdown: str) -> Path:
+        """``dynamics/<system>.html``: the card's tables and the whole card as written (its
+        Markdown, and the JSON and Markdown files beside it)."""
+        name, out = self.system.name, self.inputs.out_dir
+        files = [Link(f"dynamics/{name}.{ext}", f"{name}.{ext}") for ext in ("json", "md")]
+        sections = [
+            Section("summary", "At the canonical parameters and on the test trajectories", list(blocks)),
+            Section("card", "The card", [Pre(markdown)]),
+            Section("files", "Files", [Links([f for f in files if (out / f.href).is_file()])]),
+        ]
+        return write_page(
+            out,
+            f"dynamics/{name}.html",
+            f"{self.system.title}: dynamics card",
+            sections,
+            "Lyapunov spectra (QR method) at the canonical parameters and of every test trajectory, and the "
+            "regime each trajectory is in, as pidm-bench dynamics wrote them.",
+            [Link(f"systems/{name}.html", self.system.title)],
+        )
 
     def results(self, split: str) -> Section:
         name = self.system.name
@@ -179,7 +198,7 @@ class SystemPage:
             self.labels,
             self.colors,
             float(floors.iloc[0]) if len(floors) else None,
-            f"{self.system.title}, {split.upper()}: RMSE per trial",
+            f"{self.system.title}, {split_name(split)}: RMSE per trial",
             self._figure_path("box", split),
         )
         figure = self._figure(
@@ -189,7 +208,7 @@ class SystemPage:
         )
         return Section(
             f"results-{split}",
-            f"Results, {split.upper()}",
+            f"Results, {split_name(split)}",
             [Table(condition_table(self.inputs, name, split)), Figures([figure])],
         )
 
@@ -234,7 +253,7 @@ class SystemPage:
         unsaved = [m for m in self.inputs.condition(name, split).method if m not in saved]
         note = [Text(_unsaved(name, split, unsaved))] if unsaved else []
         if not saved:
-            return [Section(f"trial-{split}", f"A reconstruction, {split.upper()}", note)]
+            return [Section(f"trial-{split}", f"A reconstruction, {split_name(split)}", note)]
         ts = self.test_set(split)
         trial = self.representative(split, saved)
         drawn = {m: trials[trial] for m, trials in saved.items() if trial in trials}
@@ -242,7 +261,7 @@ class SystemPage:
             figures.Trial(ts.times, ts.states[trial], ts.y[trial], self.system.state_names, drawn),
             self.labels,
             self.colors,
-            f"{self.system.title}, {split.upper()}, trial {trial}",
+            f"{self.system.title}, {split_name(split)}, trial {trial}",
             self._figure_path("trial", split),
         )
         trial_figure = self._figure(
@@ -256,7 +275,7 @@ class SystemPage:
             self.error_by_gap(ts, saved),
             self.labels,
             self.colors,
-            f"{self.system.title}, {split.upper()}: error between the observations",
+            f"{self.system.title}, {split_name(split)}: error between the observations",
             self._figure_path("gap", split),
         )
         gap_figure = self._figure(
@@ -266,9 +285,13 @@ class SystemPage:
             f"steps to the nearest observation (distances held by at least {MIN_STEPS_PER_DISTANCE} steps).",
         )
         return [
-            Section(f"trial-{split}", f"A reconstruction, {split.upper()}", [Figures([trial_figure]), *note]),
             Section(
-                f"gap-{split}", f"Error between the observations, {split.upper()}", [Figures([gap_figure])]
+                f"trial-{split}", f"A reconstruction, {split_name(split)}", [Figures([trial_figure]), *note]
+            ),
+            Section(
+                f"gap-{split}",
+                f"Error between the observations, {split_name(split)}",
+                [Figures([gap_figure])],
             ),
         ]
 

@@ -1,0 +1,227 @@
+"""The CRPS view of the leaderboard, beside the RMSE one: per-condition probabilistic scores
+(CRPS, spread-skill, coverage of the central 50% and 90% intervals), methods by mean rank
+of CRPS, and the rank histograms per system, from the records' ``crps*`` metrics
+(``pidm_bench.science.probabilistic``).
+
+A method without samples is scored by its point estimate, CRPS = MAE, and marked so (its
+coverage and spread are undefined). A failed or non-finite trial scores 999, as in the RMSE
+view. Records written before these scores existed have none: the page says so.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from pidm_bench.core.kinds import FAILED
+from pidm_bench.render.formats import MISSING, fmt, mean_std, write_table
+from pidm_bench.render.leaderboard import CONDITIONS, ORACLE_MARK
+from pidm_bench.science.metrics import paper_score
+from pidm_bench.science.probabilistic import ENSEMBLE, POINT
+from pidm_bench.store.results import latest, records_frame
+
+NO_SCORES = (
+    "No probabilistic scores in these records (they predate them): run the methods again to score CRPS."
+)
+POINT_LABEL = "point: CRPS = MAE"
+NOTES = [
+    "CRPS: the fair ensemble estimator (Ferro 2014), per entry in physical units, averaged over "
+    "all steps and channels like the RMSE; a failed or non-finite trial scores 999.",
+    f"{POINT_LABEL}: a method without samples, scored by its point estimate (the CRPS of a point "
+    "mass is the absolute error); it has no spread, coverage or rank histogram.",
+    "Spread-skill: sqrt((S+1)/S) x RMS ensemble std / RMSE of the ensemble mean, pooled over "
+    "the trials (1: calibrated; below 1: over-confident).",
+    "Coverage: share of entries whose truth lies in the members' central 50% / 90% interval "
+    "(nominal from S >= 3 / S >= 19 members; fewer members cover less).",
+]
+
+
+def probabilistic_stats(records: list[dict]) -> pd.DataFrame:
+    """One row per method, system and split that has probabilistic scores: the CRPS
+    summary (failed and non-finite trials at 999), its rank in the condition, the kind
+    (ensemble, point or mixed), the members, pooled spread-skill and mean coverages. Empty
+    where no record has them."""
+    frame = latest(records_frame(records))
+    if frame.empty or "m.crps_kind" not in frame:
+        return pd.DataFrame()
+    frame = frame[frame["m.crps_kind"].notna() | (frame["status"] == FAILED)]
+    rows = []
+    for (method, system, split), g in frame.groupby(["method", "system", "split"], sort=False):
+        kinds = set(g["m.crps_kind"].dropna())
+        if not kinds:
+            continue
+        score = np.array(
+            [
+                999.0 if f else paper_score(float(c))
+                for f, c in zip(g["status"] == FAILED, g["m.crps"], strict=True)
+            ]
+        )
+        ensemble = g[g["m.crps_kind"] == ENSEMBLE]
+        rows.append(
+            {
+                "method": method,
+                "system": system,
+                "split": split,
+                "n": len(g),
+                "oracle": bool(g["oracle"].fillna(False).any()),
+                "kind": kinds.pop() if len(kinds) == 1 else "mixed",
+                "members": _members(ensemble),
+                "crps_mean": float(score.mean()),
+                "crps_std": float(score.std(ddof=1)) if len(score) > 1 else float("nan"),
+                "spread_skill": _pooled_spread_skill(ensemble),
+                "coverage_50": _mean(ensemble, "m.coverage_50"),
+                "coverage_90": _mean(ensemble, "m.coverage_90"),
+            }
+        )
+    stats = pd.DataFrame(rows)
+    if not stats.empty:
+        stats["rank"] = stats.groupby(["system", "split"])["crps_mean"].rank(method="min")
+    return stats
+
+
+def _members(frame: pd.DataFrame) -> str:
+    counts = sorted({int(m) for m in frame.get("m.crps_members", pd.Series(dtype=float)).dropna()})
+    return "/".join(str(c) for c in counts) if counts else MISSING
+
+
+def _mean(frame: pd.DataFrame, column: str) -> float:
+    values = frame[column].to_numpy(dtype=float) if column in frame else np.array([])
+    values = values[np.isfinite(values)]
+    return float(values.mean()) if values.size else float("nan")
+
+
+def _pooled_spread_skill(frame: pd.DataFrame) -> float:
+    """The spread-skill ratio over the trials: RMS spread over RMS error of the ensemble
+    mean, pooled before dividing (a per-trial ratio is noisy), with the (S+1)/S factor."""
+    if frame.empty:
+        return float("nan")
+    spread = frame["m.ensemble_spread"].to_numpy(dtype=float)
+    skill = frame["m.ensemble_mean_rmse"].to_numpy(dtype=float)
+    members = frame["m.crps_members"].to_numpy(dtype=float)
+    keep = np.isfinite(spread) & np.isfinite(skill)
+    if not keep.any():
+        return float("nan")
+    factor = np.sqrt((members[keep] + 1) / members[keep])
+    return float(np.sqrt(np.mean((factor * spread[keep]) ** 2)) / np.sqrt(np.mean(skill[keep] ** 2)))
+
+
+def _label(method: str, oracle: bool, kind: str) -> str:
+    return method + (ORACLE_MARK if oracle else "") + (f" ({POINT_LABEL})" if kind == POINT else "")
+
+
+def crps_summary_rows(stats: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
+    """Methods by mean rank of CRPS; one column per condition (mean ± std CRPS)."""
+    present = [c for c in CONDITIONS if ((stats.system == c[0]) & (stats.split == c[1])).any()]
+    headers = ["method", "mean CRPS rank", "scored by", *[f"{s} {split}" for s, split in present]]
+    rows = []
+    for method, g in stats.groupby("method"):
+        kinds = set(g["kind"])
+        cells = {(r.system, r.split): mean_std(r.crps_mean, r.crps_std, 3) for r in g.itertuples()}
+        kind = kinds.pop() if len(kinds) == 1 else "mixed"
+        scored_by = POINT_LABEL if kind == POINT else (f"{kind}, S = {'/'.join(sorted(set(g['members'])))}")
+        rows.append(
+            (
+                float(g["rank"].mean()),
+                [
+                    _label(method, bool(g.oracle.any()), ""),
+                    fmt(float(g["rank"].mean()), 2),
+                    scored_by,
+                    *[cells.get(c, MISSING) for c in present],
+                ],
+            )
+        )
+    return headers, [r for _, r in sorted(rows, key=lambda x: x[0])]
+
+
+def crps_condition_rows(stats: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
+    """Every condition's methods by CRPS, with spread-skill and coverage where they have samples."""
+    headers = [
+        "system",
+        "split",
+        "method",
+        "CRPS mean ± std",
+        "rank",
+        "S",
+        "spread-skill",
+        "cover 50%",
+        "cover 90%",
+        "n",
+    ]
+    order = {c: i for i, c in enumerate(CONDITIONS)}
+    stats = stats.assign(_o=[order.get((s, sp), 99) for s, sp in zip(stats.system, stats.split, strict=True)])
+    rows = [
+        [
+            r.system,
+            r.split,
+            _label(r.method, r.oracle, r.kind),
+            mean_std(r.crps_mean, r.crps_std),
+            fmt(r.rank, 0),
+            r.members,
+            fmt(r.spread_skill, 2),
+            fmt(r.coverage_50, 2),
+            fmt(r.coverage_90, 2),
+            str(r.n),
+        ]
+        for r in stats.sort_values(["_o", "rank"]).itertuples()
+    ]
+    return headers, rows
+
+
+def rank_histogram_rows(records: list[dict]) -> tuple[list[str], list[list[str]]]:
+    """Per method and system (splits pooled), the rank histogram of the truth among the
+    members, as shares of the entries in each of the S + 1 bins (a flat histogram is
+    1 / (S + 1) everywhere); methods whose trials differ in S get one row per S."""
+    frame = latest(records_frame(records))
+    if frame.empty or "m.rank_histogram" not in frame:
+        return ["method", "system", "S", "rank shares (lowest rank first)"], []
+    frame = frame[frame["m.rank_histogram"].map(lambda h: isinstance(h, list))]
+    rows = []
+    for (method, system), g in frame.groupby(["method", "system"], sort=True):
+        by_members: dict[int, np.ndarray] = {}
+        for counts in g["m.rank_histogram"]:
+            by_members[len(counts) - 1] = by_members.get(len(counts) - 1, 0) + np.asarray(counts, dtype=float)
+        for members, total in sorted(by_members.items()):
+            shares = total / total.sum()
+            rows.append([method, system, str(members), " ".join(f"{s:.3f}" for s in shares)])
+    return ["method", "system", "S", "rank shares (lowest rank first)"], rows
+
+
+def write_probabilistic_tables(records: list[dict], out_dir: Path) -> list[Path]:
+    """leaderboard_crps.{md,tex,html} (methods by CRPS, and the rank histograms) and
+    leaderboard_crps_conditions.{md,tex,html} (every condition); where no record has
+    probabilistic scores, pages that say so."""
+    stats = probabilistic_stats(records)
+    if stats.empty:
+        return [
+            *write_table(
+                out_dir, "leaderboard_crps", "pidm-bench CRPS leaderboard", ["method"], [], [NO_SCORES]
+            ),
+            *write_table(
+                out_dir,
+                "leaderboard_crps_conditions",
+                "pidm-bench CRPS by condition",
+                ["method"],
+                [],
+                [NO_SCORES],
+            ),
+        ]
+    paths = write_table(
+        out_dir, "leaderboard_crps", "pidm-bench CRPS leaderboard", *crps_summary_rows(stats), NOTES
+    )
+    paths += write_table(
+        out_dir,
+        "leaderboard_crps_conditions",
+        "pidm-bench CRPS by condition",
+        *crps_condition_rows(stats),
+        NOTES,
+    )
+    paths += write_table(
+        out_dir,
+        "leaderboard_rank_histograms",
+        "pidm-bench rank histograms",
+        *rank_histogram_rows(records),
+        ["Share of entries with r members below the truth, r = 0..S; flat = calibrated, U = over-confident."],
+    )
+    return paths
