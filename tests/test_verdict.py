@@ -106,7 +106,7 @@ def _claims_data() -> dict:
 
 def test_the_claims_file_loads_and_every_claim_in_it_is_evaluated():
     claims = load_claims().claims
-    assert len(claims) == 29 and len({c.id for c in claims}) == 29
+    assert len(claims) == 31 and len({c.id for c in claims}) == 31
     # every kind of test a claim can name has its evidence function, and each is used
     kinds = {
         get_args(model)[0]
@@ -817,3 +817,13 @@ def test_a_claim_on_a_false_premise_says_so():
         g.PREMISE_FALSE,
         "R5",
     ) and "hyper5d-is-hyperchaotic" in claim.reason
+
+
+def test_what_the_learned_prior_adds_over_4dvar():
+    var = _each(ALL, 1.0)
+    helps = _judge("learned-prior-adds-over-4dvar", _frame({"pidm-dp": _scaled(var, 0.5), "4dvar": var}))
+    assert helps.verdict == g.HOLDS and helps.effect.endswith(
+        "pidm-dp better on 10, worse on 0, tied on 0 of 10"
+    )
+    hurts = _judge("learned-prior-adds-without-physics", _frame({"pure-ai": _scaled(var, 2.0), "4dvar": var}))
+    assert hurts.verdict == g.CONTRADICTED

@@ -430,7 +430,8 @@ def write_reproduction(
             "procedure and budget on validation only (docs/tuning.md); enkf and enks are oracles (given the "
             "parameters); enkf-aug and enks-aug are not.",
         ],
-        f"Each of the paper's {len(claims)} quantitative or comparative claims, tested on our frozen, paired "
+        f"The verdict's {len(claims)} rows: the paper's quantitative and comparative claims, and what "
+        "its learned prior adds over 4D-Var, tested on our frozen, paired "
         "trials. " + tally_text(claims) + ".",
     )
     sections = [

@@ -77,7 +77,8 @@ def verdict_table(inputs: SiteInputs, claims: list[Claim]) -> tuple[HtmlTable, s
             row[verdict] = f"{ICONS[claim.verdict]} {row[verdict]}"
     tones = [{"tone": TONE.get(c.verdict, "neutral")} for c in claims]
     return HtmlTable(headers, rows, hrefs=hrefs, row_data=tones, caption="The paper's claims, graded"), (
-        f"The paper's {len(claims)} claims, graded: {tally_text(claims)}."
+        f"The verdict's {len(claims)} rows (the paper's claims and what its prior adds), graded: "
+        f"{tally_text(claims)}."
     )
 
 
