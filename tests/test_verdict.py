@@ -628,7 +628,8 @@ def test_agreement_with_a_published_number_needs_equivalence_not_a_large_p():
 def test_a_claimed_tie_holds_only_by_equivalence():
     h5d = [("hyper5d", "id"), ("hyper5d", "ood")]
     enkf = _each(h5d, 1.0)
-    same = {c: x * (1 + 0.01 * _jitter(seed=i)) for i, (c, x) in enumerate(enkf.items())}
+    # the same RMSE up to noise of either sign: no significant difference, the CI tight around 1
+    same = {c: x * (1 + 0.01 * (_jitter(seed=i) - 1)) for i, (c, x) in enumerate(enkf.items())}
     assert _judge("hyper5d-enkf-not-significant", _frame({"pidm-dp": same, "enkf": enkf})).verdict == g.HOLDS
     # a noisy tie (wide CI across 1) is not shown equal; a clear difference contradicts
     wide = [np.random.default_rng(40 + i).lognormal(0, 1, 30) for i in range(2)]
@@ -640,6 +641,10 @@ def test_a_claimed_tie_holds_only_by_equivalence():
     )
     claim = _judge("hyper5d-enkf-not-significant", _frame({"pidm-dp": _scaled(enkf, 2.0), "enkf": enkf}))
     assert claim.verdict == g.CONTRADICTED
+    # a small but significant difference (inside the 25% margin) contradicts a claimed tie too
+    near = {c: x * 0.9 * (1 + 0.01 * _jitter(seed=i)) for i, (c, x) in enumerate(enkf.items())}
+    claim = _judge("hyper5d-enkf-not-significant", _frame({"pidm-dp": near, "enkf": enkf}))
+    assert claim.verdict == g.CONTRADICTED and "0.91 [0.91, 0.91]" in claim.effect
 
 
 def test_the_count_of_significant_tests_against_the_state_of_the_art():

@@ -332,7 +332,18 @@ def evidence_paired_equivalence(
     when the ratio CI lies within 1 +- margin, different when it excludes 1."""
     results = data.compare(t.a, t.b, t.conditions())
     fields = {"effects": _listed([f"{p.text()}, p = {p.p:.2g}" for p in results]), "tally": _tally(results)}
-    return Evidence(len(t.conditions()), tuple(p.band(t.margin) for p in results)), fields
+    return Evidence(len(t.conditions()), tuple(_tie(p, t.margin) for p in results)), fields
+
+
+def _tie(p: Paired, margin: float) -> Band | Contrast:
+    """A claimed absence of a significant difference: a significant one (Holm p below alpha,
+    the CI on one side of 1) contradicts it however small it is; otherwise the tie holds
+    only by equivalence (the CI inside 1 +- margin)."""
+    unit = p.contrast("lower")
+    found = outcome(unit)
+    if found != NULL:  # significant one way: the claimed tie is contradicted either way
+        return p.contrast("higher" if found == SUPPORTS else "lower")
+    return p.band(margin)
 
 
 def evidence_significant_count(t: SignificantCount, spec: ClaimSpec, data: Inputs) -> tuple[Evidence, Fields]:
