@@ -194,14 +194,24 @@ def test_crps_pages_say_when_records_have_no_probabilistic_scores(smoke_records,
         assert (tmp_path / f"{stem}.html").exists()
 
 
-def test_the_official_records_predate_the_scores_and_the_page_says_so(tmp_path):
+def test_official_records_without_the_scores_are_named_and_the_page_says_so(tmp_path):
     from pathlib import Path
 
     official = Path(__file__).resolve().parents[1] / "leaderboard" / "results"
     records = load_records(official, "cpu")
-    assert records and not any("crps_kind" in r["metrics"] for r in records)
+    scored = {r["method"] for r in records if "crps_kind" in (r.get("metrics") or {})}
+    unscored = sorted({r["method"] for r in records} - scored)
+    assert records and unscored  # most official records were made before the scores
     write_probabilistic_tables(records, tmp_path)
-    assert NO_SCORES in (tmp_path / "leaderboard_crps.md").read_text()
+    page = (tmp_path / "leaderboard_crps.md").read_text()
+    if scored:  # the methods recorded since are shown, the others named as left off
+        assert all(f"| {m}" in page for m in scored) and ", ".join(unscored) in page
+    else:
+        assert NO_SCORES in page
+    # records without any scores: the page says so instead of failing
+    old = [r for r in records if r["method"] in unscored]
+    write_probabilistic_tables(old, tmp_path / "old")
+    assert NO_SCORES in (tmp_path / "old" / "leaderboard_crps.md").read_text()
 
 
 def test_the_publish_step_writes_the_crps_view_beside_the_rmse_one(smoke_records, tmp_path):

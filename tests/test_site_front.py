@@ -23,6 +23,7 @@ from pidm_bench.render.site.front import ICONS, caveats, grade
 from pidm_bench.render.site.ranks import nemenyi_cd, rank_test
 from pidm_bench.render.verdict import CHAOTIC, PAPER_METHOD
 from pidm_bench.store.dynamics_card import load_cards
+from pidm_bench.systems import SYSTEM_NAMES
 
 REPO = Path(__file__).resolve().parents[1]
 CSS = (REPO / "pidm_bench" / "render" / "templates" / "site.css").read_text()
@@ -106,6 +107,9 @@ def test_caveats_count_the_regular_trajectories_of_the_cards() -> None:
         pytest.skip("no dynamics cards in leaderboard/")
     lines = caveats(cards)
     for system, card in cards.items():
+        if system not in SYSTEM_NAMES:  # the caveats are the paper's suite's; the premise systems have pages
+            assert not [line for line in lines if line.startswith(figures_title(system) + ":")]
+            continue
         regular = {
             split: {k: v for k, v in dict(e.label_counts).items() if k not in CHAOTIC and v}
             for split, e in card.splits.items()

@@ -188,6 +188,18 @@ def rank_histogram_rows(records: list[dict]) -> tuple[list[str], list[list[str]]
     return ["method", "system", "S", "rank shares (lowest rank first)"], rows
 
 
+def unscored_note(records: list[dict]) -> list[str]:
+    """The line naming the methods left off the CRPS view: none of their records carries the
+    probabilistic scores (records made before them)."""
+    scored = {r["method"] for r in records if "crps_kind" in (r.get("metrics") or {})}
+    unscored = sorted({r["method"] for r in records} - scored)
+    if not unscored:
+        return []
+    return [
+        f"Not shown, their records predate the probabilistic scores (run them again): {', '.join(unscored)}."
+    ]
+
+
 def write_probabilistic_tables(records: list[dict], out_dir: Path) -> list[Path]:
     """leaderboard_crps.{md,tex,html} (methods by CRPS, and the rank histograms) and
     leaderboard_crps_conditions.{md,tex,html} (every condition); where no record has
@@ -207,15 +219,16 @@ def write_probabilistic_tables(records: list[dict], out_dir: Path) -> list[Path]
                 [NO_SCORES],
             ),
         ]
+    notes = [*NOTES, *unscored_note(records)]
     paths = write_table(
-        out_dir, "leaderboard_crps", "pidm-bench CRPS leaderboard", *crps_summary_rows(stats), NOTES
+        out_dir, "leaderboard_crps", "pidm-bench CRPS leaderboard", *crps_summary_rows(stats), notes
     )
     paths += write_table(
         out_dir,
         "leaderboard_crps_conditions",
         "pidm-bench CRPS by condition",
         *crps_condition_rows(stats),
-        NOTES,
+        notes,
     )
     paths += write_table(
         out_dir,
