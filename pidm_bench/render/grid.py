@@ -21,7 +21,7 @@ from pidm_bench.data.protocols import GRID_TRIALS, GRIDS, get_protocol
 from pidm_bench.render.formats import MISSING, Section, mean_std, write_document
 from pidm_bench.science.statistics import ALPHA, wilcoxon_paired
 from pidm_bench.store.results import SCORE, latest, load_records, records_frame
-from pidm_bench.systems import SYSTEM_NAMES
+from pidm_bench.systems import SYSTEM_NAMES, get_system
 
 FRACTIONS = (0.02, 0.05, 0.10, 0.20)
 NOISES = (0.01, 0.05, 0.10, 0.20)
@@ -48,7 +48,10 @@ def protocol_section(frame: pd.DataFrame, protocol: str) -> Section:
     here = frame[frame.protocol == protocol]
     methods = sorted(here.method.unique())
     rows = [
-        [system, *[_cell(here[(here.method == m) & (here.system == system)]) for m in methods]]
+        [
+            get_system(system).title,
+            *[_cell(here[(here.method == m) & (here.system == system)]) for m in methods],
+        ]
         for system in SYSTEM_NAMES
     ]
     return Section(
@@ -116,7 +119,7 @@ def winners_section(frame: pd.DataFrame, table: pd.DataFrame) -> Section:
             rows.append(
                 [
                     protocol,
-                    system,
+                    get_system(system).title,
                     f"{r.best} ({r.best_rmse:.3f})",
                     f"{r.second} ({r.second_rmse:.3f})",
                     _significance(r.p),
@@ -200,7 +203,7 @@ def partial_section(frame: pd.DataFrame) -> Section:
             g = here[(here.system == system) & (here.method == method)]
             rows.append(
                 [
-                    system,
+                    get_system(system).title,
                     method,
                     _cell(g),
                     _cell(g, "m.rmse_observed_channels"),
@@ -264,7 +267,7 @@ def grid_figure(frame: pd.DataFrame, path: Path) -> Path | None:
             if i == 0:
                 ax.set_title(f"noise {noise:g}")
             if j == 0:
-                ax.set_ylabel(f"{system}\nRMSE (physical units)")
+                ax.set_ylabel(f"{get_system(system).title}\nRMSE (physical units)")
             if i == len(SYSTEM_NAMES) - 1:
                 ax.set_xlabel("observed steps (%)")
     lines = {}
