@@ -12,8 +12,6 @@ differences that explain a gap are footnotes, once per method.
 
 from __future__ import annotations
 
-import json
-from importlib.resources import files
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +19,7 @@ import pandas as pd
 from scipy import stats as sps
 
 from pidm_bench.render.aggregate import BEATS, BELOW, TIES, condition_row, condition_stats
-from pidm_bench.render.claims import load_claims
+from pidm_bench.render.claims import load_claims, paper_tables
 from pidm_bench.render.formats import MISSING, Section, fmt, write_document
 from pidm_bench.render.grading import rule_notes
 from pidm_bench.render.guidance import HEADERS as GUIDANCE_HEADERS
@@ -103,10 +101,6 @@ def p_text(p: float) -> str:
     if not np.isfinite(p):
         return MISSING
     return "< 0.001" if p < 0.001 else "> 0.999" if p > 0.999 else f"{p:.3f}"
-
-
-def paper_tables() -> dict:
-    return json.loads(files("pidm_bench.reference").joinpath("paper_tables.json").read_text())
 
 
 def agreement(ours: pd.Series | None, mean: float, std: float, n: int) -> tuple[str, str, str]:

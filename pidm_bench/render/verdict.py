@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import cache
 from typing import Literal
 
 import numpy as np
@@ -143,7 +144,7 @@ class Paired:
 
     @property
     def label(self) -> str:
-        return f"{_short(self.system)} {self.split.upper()}"
+        return f"{_title(self.system)} {self.split.upper()}"
 
     def text(self) -> str:
         return f"{self.label} {self.ratio:.2f} [{self.low:.2f}, {self.high:.2f}]"
@@ -157,7 +158,7 @@ class Paired:
         return Band(self.label, self.ratio, self.low, self.high, margin)
 
 
-def _short(system: str) -> str:
+def _title(system: str) -> str:
     """A system as every page names it (its title)."""
     return get_system(system).title
 
@@ -188,7 +189,8 @@ def paired(
     return paired_arrays(sa.loc[common].to_numpy(), sb.loc[common].to_numpy(), system, split)
 
 
-def published_pidm_dp() -> dict[tuple[str, str], tuple[float, float, int]]:
+@cache
+def _published_pidm_dp() -> dict[tuple[str, str], tuple[float, float, int]]:
     """The paper's own PIDM-DP RMSE per condition (Table grand summary): mean, std converted
     from ddof 0 to ddof 1, and n."""
     table = paper_tables()["grand_summary"]
@@ -299,11 +301,8 @@ def evidence_paired_superiority(
     ]
     results = _adjusted([p for _, p in found])
     multi = len(rivals) > 1
-    labelled = [Paired(p.system, p.split, p.ratio, p.low, p.high, p.p, p.n, p.median_shift) for p in results]
-    texts = [
-        f"{p.text()}" + (f" vs {rival}" if multi else "")
-        for (rival, _), p in zip(found, labelled, strict=True)
-    ]
+    vs = [f" vs {rival}" if multi else "" for rival, _ in found]
+    texts = [p.text() + v for p, v in zip(results, vs, strict=True)]
     fields = {"effects": _listed(texts), "tally": _tally(results)}
     if t.also_against:
         fields["also_tally"] = _tally(data.compare(t.a, t.also_against, t.conditions()))
@@ -311,16 +310,8 @@ def evidence_paired_superiority(
         wide = [(s, split) for s in t.tally_on.systems for split in t.tally_on.splits]
         fields["wide_tally"] = _tally(data.compare(t.a, t.b, wide))
     units = tuple(
-        Contrast(
-            f"{p.label}" + (f" vs {rival}" if multi else ""),
-            p.ratio,
-            p.low,
-            p.high,
-            p.p,
-            "lower",
-            p.median_shift,
-        )
-        for (rival, _), p in zip(found, results, strict=True)
+        Contrast(p.label + v, p.ratio, p.low, p.high, p.p, "lower", p.median_shift)
+        for p, v in zip(results, vs, strict=True)
     )
     return Evidence(len(t.conditions()) * len(rivals), units), fields
 
@@ -428,14 +419,14 @@ def evidence_ablation_superiority(
     adjusted = _adjusted([p for _, _, p in points]) if t.wilcoxon else [p for _, _, p in points]
     units = tuple(
         Contrast(
-            f"{_short(s)} lambda = {lam:g}", p.ratio, p.low, p.high, p.p if t.wilcoxon else None, "lower"
+            f"{_title(s)} lambda = {lam:g}", p.ratio, p.low, p.high, p.p if t.wilcoxon else None, "lower"
         )
         for (s, lam, _), p in zip(points, adjusted, strict=True)
     )
     s, lam, w = max(points, key=lambda r: r[2].ratio)
     fields = {
         "lower": str(sum(p.ratio < 1 for _, _, p in points)),
-        "worst": f"{_short(s)} lambda = {lam:g}: {w.ratio:.2f} [{w.low:.2f}, {w.high:.2f}]",
+        "worst": f"{_title(s)} lambda = {lam:g}: {w.ratio:.2f} [{w.low:.2f}, {w.high:.2f}]",
     }
     return Evidence(needed, units, of="(system, lambda) points"), fields
 
@@ -451,14 +442,14 @@ def evidence_ablation_robustness(
         for lam in t.robust:
             p = _ablation_point(data, t.method, lam, t.reference, system, split)
             if p is not None:
-                units.append(Band(f"{_short(system)} lambda = {lam:g}", p.ratio, p.low, p.high, t.margin))
-                texts.append(f"{_short(system)} {lam:g}: {p.ratio:.2f} [{p.low:.2f}, {p.high:.2f}]")
+                units.append(Band(f"{_title(system)} lambda = {lam:g}", p.ratio, p.low, p.high, t.margin))
+                texts.append(f"{_title(system)} {lam:g}: {p.ratio:.2f} [{p.low:.2f}, {p.high:.2f}]")
         p = _ablation_point(data, t.method, t.degrading, t.reference, system, split)
         if p is not None:
             units.append(
-                Contrast(f"{_short(system)} lambda = {t.degrading:g}", p.ratio, p.low, p.high, None, "higher")
+                Contrast(f"{_title(system)} lambda = {t.degrading:g}", p.ratio, p.low, p.high, None, "higher")
             )
-            texts.append(f"{_short(system)} {t.degrading:g}: {p.ratio:.2f} [{p.low:.2f}, {p.high:.2f}]")
+            texts.append(f"{_title(system)} {t.degrading:g}: {p.ratio:.2f} [{p.low:.2f}, {p.high:.2f}]")
     needed = len(t.conditions()) * (len(t.robust) + 1)
     return Evidence(needed, tuple(units), of="(system, lambda) points", missing="no ablation records"), {
         "effects": _listed(texts)
@@ -508,7 +499,7 @@ def evidence_identification(t: Identification, spec: ClaimSpec, data: Inputs) ->
             floor = _scores(frame, t.method, system, split, f"m.mape_midpoint.{name}")
             p = paired_arrays(ours.to_numpy(), floor.reindex(ours.index).to_numpy(), system, split)
             if p is not None:
-                found.append((f"{_short(system)} {split.upper()} {name}", p))
+                found.append((f"{_title(system)} {split.upper()} {name}", p))
             for rival in t.compare:
                 q = paired(frame, t.method, rival, system, split, column)
                 if q is not None:
@@ -543,8 +534,8 @@ def evidence_parameter_range(t: ParameterRange, spec: ClaimSpec, data: Inputs) -
             if len(values) < 2:
                 continue
             s = summarise(values)
-            label = f"{_short(system)} {name} ({group.name} {low:g}-{high:g}%)"
-            texts.append(f"{_short(system)} {name} {s.mean:.1f}% [{s.ci_low:.1f}, {s.ci_high:.1f}]")
+            label = f"{_title(system)} {name} ({group.name} {low:g}-{high:g}%)"
+            texts.append(f"{_title(system)} {name} {s.mean:.1f}% [{s.ci_low:.1f}, {s.ci_high:.1f}]")
             units += [
                 Bound(label, s.mean, s.ci_low, s.ci_high, low, "at_least"),
                 Bound(label, s.mean, s.ci_low, s.ci_high, high, "at_most"),
@@ -584,7 +575,7 @@ def _mle_units(t: LyapunovEquivalence | LyapunovCollapse, data: Inputs):
     found, reference, left_out = [], {}, []
     for system, split in t.conditions():
         trials = chaotic_trials(data.cards, system, split)
-        label = f"{_short(system)} {split.upper()}"
+        label = f"{_title(system)} {split.upper()}"
         if trials is None:
             left_out.append(f"{label} (no dynamics card)")
             continue
@@ -617,18 +608,11 @@ def evidence_lyapunov_equivalence(
     found, reference, left_out = _mle_units(t, data)
     units = tuple(Band(label, *r, t.margin) for label, _, r in found)
     counts = {"within": 0, "below": 0, "above": 0, "undecided": 0}
-    for label, _, (_, low, high) in found:
-        band = Band(label, 0, low, high, t.margin)
-        key = (
-            "within"
-            if outcome(band) == SUPPORTS
-            else "below"
-            if high < 1
-            else "above"
-            if low > 1
-            else "undecided"
-        )
-        counts[key] += 1
+    for band in units:
+        within = outcome(band) == SUPPORTS
+        counts[
+            "within" if within else "below" if band.high < 1 else "above" if band.low > 1 else "undecided"
+        ] += 1
     fields = {"effects": _mle_text(found, reference), "left_out": ", ".join(left_out) or "none"} | {
         k: str(v) for k, v in counts.items()
     }
@@ -732,7 +716,7 @@ def evidence_chaotic_count(t: ChaoticCount, spec: ClaimSpec, data: Inputs) -> tu
     chaotic = [s for s, f in facts.items() if f.label in CHAOTIC]
     fields = {
         "chaotic": str(len(chaotic)),
-        "labels": ", ".join(f"{_short(s)} {f.label}" for s, f in facts.items()),
+        "labels": ", ".join(f"{_title(s)} {f.label}" for s, f in facts.items()),
     }
     unit = Bound.point(
         "systems chaotic at the canonical parameters", len(chaotic), spec.number(t.count), "at_least"
@@ -798,9 +782,9 @@ def evidence_guidance_health(t: GuidanceHealth, spec: ClaimSpec, data: Inputs) -
         if column not in g or g[column].notna().sum() < 2:
             continue
         s = summarise(g[column].to_numpy(dtype=float))
-        units.append(Bound(_short(system), s.mean, s.ci_low, s.ci_high, 0, "at_most"))
+        units.append(Bound(_title(system), s.mean, s.ci_low, s.ci_high, 0, "at_most"))
         cut = float(np.nanmean(g[cutoff])) if cutoff in g else float("nan")
-        texts.append(f"{_short(system)} {s.mean:.1f} [{s.ci_low:.1f}, {s.ci_high:.1f}] (cutoff {cut:.1f})")
+        texts.append(f"{_title(system)} {s.mean:.1f} [{s.ci_low:.1f}, {s.ci_high:.1f}] (cutoff {cut:.1f})")
     return Evidence(len(t.systems), tuple(units), of="systems", missing="no guidance diagnostics"), {
         "effects": _listed(texts)
     }
@@ -834,8 +818,8 @@ def evidence_integrator_agreement(
         reference = np.array([_scipy_step(system, x, p, h) for x in states])
         error = float(np.max(np.abs(ours - reference)))
         scale = float(np.max(np.abs(reference)))
-        units.append(Bound.point(_short(name), error, spec.number(t.bound), "at_most"))
-        texts.append(f"{_short(name)} {error:.1e} (states up to {scale:.0f}: {error / scale:.1e} relative)")
+        units.append(Bound.point(_title(name), error, spec.number(t.bound), "at_most"))
+        texts.append(f"{_title(name)} {error:.1e} (states up to {scale:.0f}: {error / scale:.1e} relative)")
     largest = max(u.value for u in units)
     return Evidence(len(t.systems), tuple(units), of="systems"), {
         "effects": _listed(texts),
@@ -885,9 +869,9 @@ def evidence_estimator_error(t: EstimatorError, spec: ClaimSpec, data: Inputs) -
         near, far = sorted((abs(low - 1), abs(high - 1)))
         error_low = 0.0 if low <= 1 <= high else near * 100
         error = abs(ratio - 1) * 100
-        units.append(Bound(_short(system), error, error_low, far * 100, spec.number(key), "at_most"))
+        units.append(Bound(_title(system), error, error_low, far * 100, spec.number(key), "at_most"))
         texts.append(
-            f"{_short(system)} (n = {len(truth)}) Rosenstein / QR {ratio:.2f} [{low:.2f}, {high:.2f}]: "
+            f"{_title(system)} (n = {len(truth)}) Rosenstein / QR {ratio:.2f} [{low:.2f}, {high:.2f}]: "
             f"{error:.1f}% error"
         )
     return Evidence(len(t.errors), tuple(units), of="systems", missing="no cards or chaotic trials"), {
@@ -970,7 +954,7 @@ def judge(spec: ClaimSpec, data: Inputs, false_premises: tuple[str, ...] = ()) -
     )
     budget = NOT_ACCURACY
     if spec.test.kind in ACCURACY_KINDS and _uses_paper_method(spec) and data.published is None:
-        published = Inputs(data.frame, data.ablation, data.cards, published_pidm_dp())
+        published = Inputs(data.frame, data.ablation, data.cards, _published_pidm_dp())
         evidence_p, _ = KINDS[spec.test.kind](spec.test, spec, published)
         again = decide(evidence_p, premise=spec.premise, false_premises=false_premises)
         budget = f"{again.label} ({'same' if again.label == decision.label else 'changes'}; {again.rule})"
