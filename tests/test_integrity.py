@@ -196,10 +196,15 @@ def test_the_sandbox_holds_as_root_and_as_an_unprivileged_user(user):
     """The sandbox's own settings, under a shell (an unprivileged user cannot reach this
     machine's interpreter when it lives in root's home): no capability, no unmounting or
     remounting, nothing written outside, no nested user namespace, no home folders."""
+    as_root = os.geteuid() == 0
+    if user == "root" and not as_root:
+        pytest.skip("the root case needs the tests to run as root (the unprivileged case runs as this user)")
     covered = datasets_dir().resolve()
     script = _ATTEMPTS.format(covered=covered)
     argv = sandbox.wrap(["/bin/sh", "-c", script], hidden=[covered], writable=[], readable=[], cwd=Path("/"))
-    proc = subprocess.run((_AS_NOBODY if user == "nobody" else []) + argv, capture_output=True, text=True)
+    # root drops to nobody; an unprivileged run is already the unprivileged user (it cannot switch)
+    prefix = _AS_NOBODY if user == "nobody" and as_root else []
+    proc = subprocess.run(prefix + argv, capture_output=True, text=True)
     statuses = dict(line.split("=") for line in proc.stdout.split() if "=" in line)
     assert statuses.pop("caps-dropped") == "0", proc.stdout + proc.stderr
     assert len(statuses) == 6 and all(code != "0" for code in statuses.values()), statuses
@@ -211,6 +216,8 @@ def host_socket():
     """A Unix socket listening under /run, as a host service's would (removed afterwards)."""
     import socket
 
+    if not os.access("/run", os.W_OK):
+        pytest.skip("a socket under /run needs root, as a host service's has")
     path = Path("/run") / f"pidm-bench-test-{os.getpid()}.sock"
     with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as server:
         server.bind(str(path))
