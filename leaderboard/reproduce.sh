@@ -1,15 +1,16 @@
 #!/usr/bin/env bash
-# The official leaderboard run: every built-in method at the cpu profile on all 10
-# conditions (N = 30), sandboxed, with the reconstructions saved and every model trained
-# anew (--retrain: the fits are part of the cost, and the shipped checkpoints are checked
-# against what this commit trains); the lambda ablation (N = 5 ID, on the networks just
-# trained); the dynamics cards; then the leaderboard beside the paper's tables and the
-# reproduction report, refusing records made from an uncommitted tree. The methods run as
-# one pool of (method, system) tasks on 2 workers, the expensive ones first, so no core
-# idles while any method has a system left (pidm-dp before pure-ai and ddpm-prior, which
-# load the network it trains). Finished trials are skipped, so this resumes where it
-# stopped (a resumed run trains the models of its unfinished conditions again). It prints
-# its wall time, each step's wall and CPU time (core-minutes), and the cost table.
+# The official leaderboard run: every built-in method at the cpu profile on the paper's 10
+# conditions and the 6 where its premises hold (N = 30), sandboxed, with the
+# reconstructions saved and every model trained anew (--retrain: the fits are part of the
+# cost, and the shipped checkpoints are checked against what this commit trains); the
+# lambda ablation (N = 5 ID, on the networks just trained); the dynamics cards; then the
+# leaderboard beside the paper's tables and the reproduction report, refusing records made
+# from an uncommitted tree. The methods run as one pool of (method, system) tasks on 2
+# workers, the expensive ones first, so no core idles while any method has a system left
+# (pidm-dp before pure-ai and ddpm-prior, which load the network it trains). Finished
+# trials are skipped, so this resumes where it stopped (a resumed run trains the models of
+# its unfinished conditions again). It prints its wall time, each step's wall and CPU time
+# (core-minutes), and the cost table.
 # Usage: bash leaderboard/reproduce.sh [METHOD ...]   (default: all built-ins)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -48,11 +49,11 @@ both() {  # both COMMAND1 COMMAND2: run two single-process commands at once, one
   return "$status"
 }
 
-step methods pidm-bench run --method "$(IFS=,; echo "${methods[*]}")" --system all --split all --trials 30 \
+step methods pidm-bench run --method "$(IFS=,; echo "${methods[*]}")" --system all,premise --split all --trials 30 \
   --profile cpu --results leaderboard/results --sandbox --save-reconstructions --workers 2 --quiet --retrain
 step ablation pidm-bench ablation --method pidm-dp --lambdas 0,0.5,1,2,5 --system all --split id --trials 5 \
   --profile cpu --results leaderboard/results --out leaderboard --sandbox --workers 2 --quiet
-step dynamics pidm-bench dynamics --out leaderboard --workers 2
+step dynamics pidm-bench dynamics --system all,premise --out leaderboard --workers 2
 step render both \
   'pidm-bench leaderboard --results leaderboard/results --out leaderboard --reference pidm-dp --require-clean' \
   'pidm-bench tables --results leaderboard/results --out leaderboard --require-clean \

@@ -63,6 +63,13 @@ StepForecast = Callable[[np.ndarray, float, slice], np.ndarray]
 # same validation RMSE); 2 sub-steps double that margin for states the training split does
 # not visit (its stiffness grows as x^2), at 0.06 s of CPU per trajectory.
 _SUBSTEPS = {"lorenz63": 1, "rossler": 1, "hyper5d": 1, "lorenz96": 1, "rabinovich_fabrikant": 2}
+# The premise systems, by one rule: the fewest sub-steps that keep max h|lambda| on the
+# training split under RK4's 2.8 and lose no ensemble on validation (30 trajectories, the
+# sweep at 1, 2, 4, 8). Chaotic Rabinovich-Fabrikant: 0.25 at one step, the same RMSE at
+# every count. Hindmarsh-Rose: 3.2 at one step (enkf validation RMSE 0.226, 0.165 from 2 on).
+# Hyper-Rossler: 13.5 at one step (12 of 30 ensembles lost), 3.4 at 4, 1.7 at 8 (none lost;
+# 10.6 and 10.9, within the spread of 4.6).
+_PREMISE_SUBSTEPS = {"rabinovich_fabrikant_chaotic": 1, "hindmarsh_rose": 2, "hyper_rossler": 8}
 
 _SHARED: dict[str, Any] = {
     "members": 50,
@@ -86,16 +93,18 @@ _SHARED: dict[str, Any] = {
 
 
 def _profiles() -> dict[str, dict[str, Any]]:
-    per_system = {name: {"substeps": k} for name, k in _SUBSTEPS.items()}
+    per_system = {name: {"substeps": k} for name, k in {**_SUBSTEPS, **_PREMISE_SUBSTEPS}.items()}
     smoke = {**_SHARED, "members": 16, "climatology_trajectories": 4, "per_system": per_system}
     cpu = {**_SHARED, "per_system": per_system}
     # Paper section 6.2 and its code: eps_reg 1e-4, derivative clip 1e6, single RK4 steps,
-    # per-step state clip |x| <= 50 on Rabinovich-Fabrikant.
+    # per-step state clip |x| <= 50 on Rabinovich-Fabrikant. The paper has no premise
+    # systems: they keep the sub-steps chosen above.
     paper = {
         **_SHARED,
         "regularisation": 1e-4,
         "derivative_clip": 1e6,
         "per_system": {
+            **per_system,
             **{name: {"substeps": 1} for name in _SUBSTEPS},
             "rabinovich_fabrikant": {"substeps": 1, "state_clip": 50.0},
         },

@@ -2,16 +2,21 @@
 Jacobians, the science their dynamics certify (chaos, two positive exponents, stiffness) and
 their frozen test files, kept apart from the paper's five."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
 
 from pidm_bench.cli.arguments import systems as parse_systems
+from pidm_bench.core.errors import BenchError
+from pidm_bench.core.registry import get_method
 from pidm_bench.data import build as build_mod
 from pidm_bench.data.api import load_test_set
 from pidm_bench.data.manifest import load_manifest
 from pidm_bench.data.regimes import load_regimes, trial_spectra
 from pidm_bench.data.store import sha256_file
+from pidm_bench.execution.api import run_spec
 from pidm_bench.science.dynamics import SETTINGS, SpectrumSettings, jacobian, stiffness
 from pidm_bench.science.integrators import dp5_step
 from pidm_bench.systems import (
@@ -209,3 +214,40 @@ FROZEN_PAPER_FILES = {
         "ood": "0bb3a45a95094e6251ca143a091c1b81be8b8f8ca2d14290c44d8b1f2ef315f8",
     },
 }
+
+
+def test_run_takes_the_premise_suite_by_name_and_beside_the_papers():
+    spec = run_spec(
+        "linear-interp", "premise", "id", trials=1, profile="smoke", results_dir=Path("/tmp/pidm-suite")
+    )
+    assert spec.systems == list(PREMISE)
+    both = run_spec(
+        "linear-interp",
+        ["all", "premise"],
+        "id",
+        trials=1,
+        profile="smoke",
+        results_dir=Path("/tmp/pidm-suite"),
+    )
+    assert both.systems == list(ALL_SYSTEM_NAMES)
+    assert parse_systems("all,premise") == list(ALL_SYSTEM_NAMES)
+    with pytest.raises(BenchError, match="premise"):  # the error names the suites it takes
+        run_spec("linear-interp", "nosuch", "id", profile="smoke", results_dir=Path("/tmp/pidm-suite"))
+
+
+@pytest.mark.parametrize("name", PREMISE)
+def test_ensemble_sub_steps_keep_rk4_stable_on_the_attractor(name):
+    """Every ensemble method's profiles state sub-steps for the premise systems, few enough
+    that RK4's stability bound (h |lambda| < 2.8) holds on the canonical orbit with the
+    margin the validation sweep found (docs: methods/enkf.py)."""
+    system = get_system(name)
+    states = _on_attractor(name, n=200, span=60.0)
+    p = np.tile(np.asarray(system.canonical_params), (len(states), 1))
+    radius = np.abs(
+        np.linalg.eigvals(jacobian(system.vector_field, torch.tensor(states), torch.tensor(p)).numpy())
+    )
+    for method in ("enkf", "enks", "enkf-aug", "enks-aug", "ienks", "ienks-aug"):
+        cls = get_method(method)
+        for profile in ("smoke", "cpu", "paper"):
+            k = cls.default_config(profile, system)["substeps"]
+            assert 0.05 / k * radius.max() < 2.8, (method, profile, k)

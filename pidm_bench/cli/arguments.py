@@ -20,7 +20,7 @@ from pidm_bench.data.splits import SPLITS
 from pidm_bench.execution.api import DEVICE_PATTERN
 from pidm_bench.execution.spec import DEFAULT_RETRIES
 from pidm_bench.store.results import DEFAULT_RESULTS
-from pidm_bench.systems import PREMISE_SYSTEM_NAMES, SYSTEM_NAMES, get_system
+from pidm_bench.systems import SUITES, get_system
 
 
 class Parser(argparse.ArgumentParser):
@@ -81,8 +81,7 @@ def systems(value: str) -> list[str]:
     """``--system`` as the list of systems (the paper's five for ``all``, the three where its
     premises hold for ``premise``), each checked: an unknown name is a one-line error naming
     the valid ones."""
-    suites = {"all": SYSTEM_NAMES, "premise": PREMISE_SYSTEM_NAMES}
-    chosen = list(suites[value]) if value in suites else value.split(",")
+    chosen = [name for item in value.split(",") for name in SUITES.get(item, (item,))]
     for name in chosen:
         get_system(name)
     return chosen
@@ -138,7 +137,12 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     """The options of a run-like command (``run``, ``sweep``, ``ablation``); ``run_options``
     turns them into ``run_spec``'s arguments."""
     p.add_argument("--method", required=True)
-    p.add_argument("--system", default="all")
+    p.add_argument(
+        "--system",
+        default="all",
+        help="a system or comma list; all (the paper's five, the default) and premise (the three "
+        "where its premises hold) stand for their suites",
+    )
     p.add_argument("--split", default="all", help="id, ood or all")
     p.add_argument("--trials", type=TRIALS, default=None, help="first N trials (default all 30)")
     add_profile(p)

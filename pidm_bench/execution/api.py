@@ -36,7 +36,7 @@ from pidm_bench.data.splits import TEST_SPLITS
 from pidm_bench.execution.runner import run_all
 from pidm_bench.execution.spec import DEFAULT_RETRIES, RunSpec
 from pidm_bench.store.results import DEFAULT_RESULTS, latest, load_records, records_frame, results_file
-from pidm_bench.systems import SYSTEM_NAMES
+from pidm_bench.systems import ALL_SYSTEM_NAMES, SUITES
 
 MethodLike = str | type[Method] | Method
 # the devices a run can name (``check_device`` says whether this machine has it)
@@ -79,11 +79,19 @@ def writable_dir(path: Path, flag: str) -> Path:
     return path
 
 
-def _names(value: str | list[str], valid: tuple[str, ...], kind: str) -> list[str]:
-    names = list(valid) if value == "all" else ([value] if isinstance(value, str) else list(value))
+def _names(
+    value: str | list[str],
+    valid: tuple[str, ...],
+    kind: str,
+    suites: dict[str, tuple[str, ...]] | None = None,
+) -> list[str]:
+    """``value`` (a name or a list of them) as a list of names, a suite's name standing for
+    its members (``all`` for every valid name unless ``suites`` says otherwise), each checked."""
+    suites = suites or {"all": valid}
+    names = [n for item in ([value] if isinstance(value, str) else value) for n in suites.get(item, [item])]
     for name in names:
         if name not in valid:
-            raise UnknownNameError(kind, name, [*valid, "all"])
+            raise UnknownNameError(kind, name, [*valid, *suites])
     return names
 
 
@@ -162,7 +170,7 @@ def run_spec(
     results_dir = private_results_dir(Path(results_dir))  # a private test set's records never mix
     spec = RunSpec(
         method=target,
-        systems=_names(systems, SYSTEM_NAMES, "system"),
+        systems=_names(systems, ALL_SYSTEM_NAMES, "system", SUITES),
         splits=_names(splits, TEST_SPLITS, "split"),
         trials=trials,
         profile=profile,

@@ -30,6 +30,9 @@ PREMISE_SYSTEMS: dict[str, System] = {
 PREMISE_SYSTEM_NAMES: tuple[str, ...] = tuple(PREMISE_SYSTEMS)
 ALL_SYSTEM_NAMES: tuple[str, ...] = SYSTEM_NAMES + PREMISE_SYSTEM_NAMES
 _ALL: dict[str, System] = {**SYSTEMS, **PREMISE_SYSTEMS}
+# what ``--system`` takes besides a name: ``all`` is the paper's suite (every default), and
+# ``premise`` the suite where its premises hold
+SUITES: dict[str, tuple[str, ...]] = {"all": SYSTEM_NAMES, "premise": PREMISE_SYSTEM_NAMES}
 
 
 def get_system(name: str) -> System:
@@ -45,6 +48,7 @@ __all__ = [
     "ALL_SYSTEM_NAMES",
     "PREMISE_SYSTEMS",
     "PREMISE_SYSTEM_NAMES",
+    "SUITES",
     "SYSTEMS",
     "SYSTEM_NAMES",
     "LyapunovSettings",
