@@ -13,6 +13,7 @@ import subprocess
 import sys
 import time
 from collections import Counter
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +27,7 @@ from pidm_bench.data.paths import datasets_dir
 from pidm_bench.execution.runner import run
 from pidm_bench.execution.spec import RunSpec
 from pidm_bench.isolation import sandbox
+from pidm_bench.isolation.limits import DEFAULT_MEMORY_MB, DEFAULT_PROCESSES
 from pidm_bench.render.aggregate import condition_stats
 from pidm_bench.render.publish import write_leaderboard
 from pidm_bench.store.results import (
@@ -370,6 +372,49 @@ def test_a_setsid_child_of_a_worker_dies_with_its_task(results_dir, plugins, iso
     while time.time() < deadline and _sleepers(marker):
         time.sleep(0.1)
     assert not _sleepers(marker)
+
+
+@pytest.mark.parametrize("isolation", ["process", pytest.param("sandbox", marks=needs_bwrap)])
+def test_a_worker_over_its_memory_limit_fails_its_trial_and_says_so(results_dir, plugins, isolation):
+    spec = _spec(
+        results_dir,
+        "escapes",
+        trials=1,
+        overrides={"how": "hoards-memory", "mb": 1536},
+        isolation=isolation,
+        memory_limit_mb=1024,
+    )
+    run(spec)
+    [record] = load_records(results_dir)
+    assert record["status"] == "failed" and "ESCAPED" not in record["error"]
+    assert record["error"].startswith("over the worker's memory limit of 1024 MB (--memory-limit")
+    assert record["provenance"]["worker_limits"]["memory_mb"] == 1024
+    # the same method under the default limit allocates it: the limit, not the machine, stopped it
+    run(replace(spec, results_dir=results_dir / "default", memory_limit_mb=DEFAULT_MEMORY_MB))
+    [unlimited] = load_records(results_dir / "default")
+    assert unlimited["status"] == "failed" and "ESCAPED: allocated 1536 MB" in unlimited["error"]
+
+
+@pytest.mark.parametrize("isolation", ["process", pytest.param("sandbox", marks=needs_bwrap)])
+def test_a_worker_cannot_start_more_tasks_than_its_limit(results_dir, plugins, isolation):
+    wanted = 2 * DEFAULT_PROCESSES
+    run(
+        _spec(
+            results_dir,
+            "escapes",
+            trials=1,
+            overrides={"how": "swarms", "tasks": wanted},
+            isolation=isolation,
+        )
+    )
+    [record] = load_records(results_dir)
+    held = record["provenance"]["worker_limits"]["processes"]
+    if held.startswith("unlimited"):
+        pytest.skip(f"this machine cannot limit a root worker's tasks: {held}")
+    assert held.startswith(f"{DEFAULT_PROCESSES} (")
+    assert record["status"] == "failed" and "contained: started" in record["error"], record["error"]
+    started = int(record["error"].split("started ")[1].split(" ")[0])
+    assert 0 < started < DEFAULT_PROCESSES
 
 
 def test_a_plugin_walking_the_stack_finds_no_truth_in_its_worker(results_dir, plugins):

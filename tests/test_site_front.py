@@ -16,12 +16,12 @@ import pytest
 import yaml
 from matplotlib.text import Text
 
-from pidm_bench.render.formats import HtmlTable, write_table
+from pidm_bench.render.formats import PAPER_METHOD, HtmlTable, write_table
 from pidm_bench.render.grading import CATEGORIES, TONE
 from pidm_bench.render.site import figures
 from pidm_bench.render.site.front import ICONS, caveats, grade
 from pidm_bench.render.site.ranks import nemenyi_cd, rank_test
-from pidm_bench.render.verdict import CHAOTIC, PAPER_METHOD
+from pidm_bench.render.verdict import CHAOTIC
 from pidm_bench.store.dynamics_card import load_cards
 from pidm_bench.systems import SYSTEM_NAMES
 
@@ -172,6 +172,9 @@ def test_tables_have_captions_row_headers_and_the_paper_marked(tmp_path: Path) -
     text = (tmp_path / "t.html").read_text()
     parser.feed(text)
     assert re.search(r"<caption>A title</caption>", text)
+    # a document written before the site exists (no site.json yet) marks the paper's row too
+    assert not (tmp_path / "site.json").exists()
+    assert re.search(r'<tr class="paper"[^>]*><th scope="row" class="paper">' + PAPER_METHOD, text)
     assert [a.get("scope") for t, a in parser.tags if t == "th"] == ["col", "col", "row", "row"]
     regions = [a["aria-label"] for t, a in parser.tags if a.get("role") == "region"]
     assert regions == ["A title"]

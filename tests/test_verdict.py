@@ -106,7 +106,7 @@ def _claims_data() -> dict:
 
 def test_the_claims_file_loads_and_every_claim_in_it_is_evaluated():
     claims = load_claims().claims
-    assert len(claims) == 31 and len({c.id for c in claims}) == 31
+    assert len(claims) == 37 and len({c.id for c in claims}) == 37
     # every kind of test a claim can name has its evidence function, and each is used
     kinds = {
         get_args(model)[0]
@@ -549,9 +549,11 @@ def test_pidm_dp_against_the_strongest_baseline_without_the_parameters():
     )
 
 
-def _card(n_positive: int | None, labels: dict[str, int], radius: float = 12.0) -> DynamicsCard:
+def _card(
+    n_positive: int | None, labels: dict[str, int], radius: float = 12.0, ratio: float = 3.7
+) -> DynamicsCard:
     stiff = StiffnessEntry.model_construct(
-        radius_max=radius, ratio_median=3.7, radius_median=1.0, ratio_max=9.0
+        radius_max=radius, ratio_median=ratio, radius_median=1.0, ratio_max=9.0
     )
     label = "hyperchaotic" if (n_positive or 0) > 1 else "chaotic" if n_positive else "periodic"
     split = SplitEntry.model_construct(
@@ -587,6 +589,48 @@ def test_the_stiffness_premise_is_read_from_the_jacobian():
     assert claim.verdict == g.PREMISE_FALSE and "median stiffness ratio 3.7" in claim.effect
     no_card = _judge("rabinovich-fabrikant-is-stiff")
     assert no_card.verdict == g.UNTESTABLE and "has not been rendered" in no_card.effect
+
+
+def test_the_premise_suites_stiffness_is_the_eigenvalue_ratio_not_the_modulus():
+    """Hindmarsh-Rose's premise is eigenvalues of widely differing magnitudes (the paper's
+    definition), on every test trajectory: a large modulus alone does not make it stiff."""
+    stiff = _judge(
+        "hindmarsh-rose-is-stiff", cards={"hindmarsh_rose": _card(1, {}, radius=64.0, ratio=150.0)}
+    )
+    assert stiff.verdict == g.HOLDS and stiff.effect.startswith("smallest per-trajectory median ratio 150.0")
+    fast = _judge("hindmarsh-rose-is-stiff", cards={"hindmarsh_rose": _card(1, {}, radius=5000.0, ratio=3.7)})
+    assert fast.verdict == g.PREMISE_FALSE
+
+
+PREMISE_STIFF_HYPER = [(s, split) for s in ("hyper_rossler", "hindmarsh_rose") for split in ("id", "ood")]
+PREMISE_CARDS = {
+    "hyper_rossler": _card(2, {"hyperchaotic": 30}),
+    "hindmarsh_rose": _card(1, {"chaotic": 30}, ratio=150.0),
+}
+
+
+def test_the_enkf_claim_is_asked_again_where_its_premises_hold():
+    """The premise-true rows read the premise systems' records only, rest on their own
+    premises (a false one reads "premise false"), and have no paper numbers to budget."""
+    enkf = _each(PREMISE_STIFF_HYPER, 2.0)
+    paper_systems = _each(STIFF_HYPER, 2.0)
+    better = _frame({"pidm-dp": _scaled(enkf, 0.5), "enkf": enkf, "enkf-aug": enkf})
+    claim = _judge("premise-true-outperforms-enkf", better, cards=PREMISE_CARDS)
+    assert claim.verdict == g.HOLDS and claim.budget == v.NO_PUBLISHED
+    # the paper's own stiff and hyperchaotic systems do not count here
+    elsewhere = _frame({"pidm-dp": _scaled(paper_systems, 0.5), "enkf": paper_systems})
+    assert _judge("premise-true-outperforms-enkf", elsewhere, cards=PREMISE_CARDS).verdict == g.UNTESTABLE
+    worse = _frame({"pidm-dp": _scaled(enkf, 2.0), "enkf": enkf, "enkf-aug": enkf})
+    assert _judge("premise-true-outperforms-enkf", worse, cards=PREMISE_CARDS).verdict == g.CONTRADICTED
+    periodic = {**PREMISE_CARDS, "hyper_rossler": _card(0, {"periodic": 30})}
+    # premises are judged first; a supported claim on a false premise reads so (rung R5)
+    judged = {c.id: c for c in v.evaluate(better, EMPTY, periodic)}
+    assert judged["hyper-rossler-is-hyperchaotic"].verdict == g.PREMISE_FALSE
+    assert judged["premise-true-outperforms-enkf"].verdict == g.PREMISE_FALSE
+    smoother = _frame({"pidm-dp": _scaled(enkf, 2.0), "enks-aug": enkf})
+    assert _judge("premise-true-outperforms-ensemble-smoother", smoother, cards=PREMISE_CARDS).verdict == (
+        g.CONTRADICTED
+    )
 
 
 def _timed(pidm: float, enkf: float) -> pd.DataFrame:

@@ -19,6 +19,7 @@ from pidm_bench.data.protocols import DEFAULT_PROTOCOL
 from pidm_bench.data.splits import SPLITS
 from pidm_bench.execution.api import DEVICE_PATTERN
 from pidm_bench.execution.spec import DEFAULT_RETRIES
+from pidm_bench.isolation.limits import DEFAULT_MEMORY_MB
 from pidm_bench.store.results import DEFAULT_RESULTS
 from pidm_bench.systems import SUITES, get_system
 
@@ -166,6 +167,14 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--fit-timeout", type=SECONDS, default=None, metavar="SECONDS", help="the same for fit")
     p.add_argument(
+        "--memory-limit",
+        type=POSITIVE_INT,
+        default=DEFAULT_MEMORY_MB,
+        metavar="MB",
+        help=f"the most memory a method's worker may allocate (default {DEFAULT_MEMORY_MB}: two workers "
+        "on a 24 GB machine); a trial that needs more fails, recorded as over the limit",
+    )
+    p.add_argument(
         "--retries",
         type=COUNT,
         default=DEFAULT_RETRIES,
@@ -228,6 +237,7 @@ def run_options(args: argparse.Namespace) -> dict:
         "progress": not args.quiet,
         "timeout_s": args.timeout,
         "fit_timeout_s": args.fit_timeout,
+        "memory_limit_mb": args.memory_limit,
         "retries": args.retries,
         "isolation": isolation(args),
         "save_reconstructions": args.save_reconstructions,

@@ -35,6 +35,7 @@ from pidm_bench.data.protocols import DEFAULT_PROTOCOL, get_protocol
 from pidm_bench.data.splits import TEST_SPLITS
 from pidm_bench.execution.runner import run_all
 from pidm_bench.execution.spec import DEFAULT_RETRIES, RunSpec
+from pidm_bench.isolation.limits import DEFAULT_MEMORY_MB
 from pidm_bench.store.results import DEFAULT_RESULTS, latest, load_records, records_frame, results_file
 from pidm_bench.systems import ALL_SYSTEM_NAMES, SUITES
 
@@ -136,6 +137,7 @@ def run_spec(
     isolation: Isolation | None = None,
     timeout_s: float | None = None,
     fit_timeout_s: float | None = None,
+    memory_limit_mb: int | None = DEFAULT_MEMORY_MB,
     retries: int = DEFAULT_RETRIES,
     batch_size: int | None = None,
     label: str | None = None,
@@ -183,6 +185,7 @@ def run_spec(
         progress=progress,
         timeout_s=timeout_s,
         fit_timeout_s=fit_timeout_s,
+        memory_limit_mb=memory_limit_mb,
         retries=retries,
         isolation=isolation,
         method_class=in_process_class,

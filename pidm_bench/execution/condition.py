@@ -198,6 +198,8 @@ class ConditionRun:
                     **self.provenance,
                     "dataset_sha256": self.ts.sha256,
                     "training_data": self.fit_info.get("training_data", {}),
+                    # what the worker was allowed (memory, tasks, files): none in-process
+                    **({"worker_limits": limits} if (limits := self.host.facts.get("limits")) else {}),
                 },
                 system=self.ts.system.name,
                 split=self.ts.split,

@@ -24,6 +24,7 @@ from pidm_bench.execution.condition import run_on_host
 from pidm_bench.execution.spec import RunSpec
 from pidm_bench.isolation.host import make_host
 from pidm_bench.isolation.lifetime import die_with_parent
+from pidm_bench.isolation.limits import WorkerLimits
 from pidm_bench.isolation.session import LoadRequest
 from pidm_bench.systems import get_system
 
@@ -45,7 +46,8 @@ def run_system(spec: RunSpec, system: str, protocols: list[str] | None = None) -
     _adopt_paths(spec)
     sys_ = get_system(system)
     request = LoadRequest(spec.method, spec.profile, system, spec.overrides, spec.device, spec.progress)
-    host = make_host(request, spec.isolation, [spec.results_dir], cls=spec.method_class)
+    limits = WorkerLimits(memory_mb=spec.memory_limit_mb)
+    host = make_host(request, spec.isolation, [spec.results_dir], cls=spec.method_class, limits=limits)
     try:
         if protocols is None:
             return run_on_host(spec, sys_.name, host)

@@ -13,6 +13,7 @@ from pidm_bench.core.interface import DEFAULT_PROFILE
 from pidm_bench.core.kinds import PROCESS, Isolation
 from pidm_bench.data.protocols import DEFAULT_PROTOCOL
 from pidm_bench.data.splits import TEST_SPLITS
+from pidm_bench.isolation.limits import DEFAULT_MEMORY_MB
 from pidm_bench.store.results import DEFAULT_RESULTS
 from pidm_bench.systems import SYSTEM_NAMES
 
@@ -26,7 +27,8 @@ class RunSpec:
     ``overrides`` update the profile's configuration (e.g. ``{"lambda_base": 0.5}``);
     ``label`` names the results folder (default: the method's name), so variants of one
     method (an ablation) keep separate records. ``timeout_s`` bounds each reconstruct
-    call, ``fit_timeout_s`` the fit; a failed trial is attempted up to ``retries`` more
+    call, ``fit_timeout_s`` the fit, ``memory_limit_mb`` what a worker may allocate
+    (:mod:`pidm_bench.isolation.limits`; None: unlimited); a failed trial is attempted up to ``retries`` more
     times (in this run and, while attempts remain, in reruns). ``isolation`` is
     'process' (a worker process per method and system), 'sandbox' (that worker under
     bubblewrap) or 'in-process' (trusted code only; ``method_class`` is then the class
@@ -52,6 +54,7 @@ class RunSpec:
     progress: bool = True
     timeout_s: float | None = None
     fit_timeout_s: float | None = None
+    memory_limit_mb: int | None = DEFAULT_MEMORY_MB
     retries: int = DEFAULT_RETRIES
     isolation: Isolation = PROCESS
     method_class: type | None = None

@@ -38,6 +38,7 @@ from pidm_bench.data.paths import CACHE_ENV, DATASETS_ENV, cache_dir, datasets_d
 from pidm_bench.data.splits import SPLITS, TEST_SPLITS
 from pidm_bench.isolation import sandbox
 from pidm_bench.isolation.lifetime import kill_descendants, kill_tree, make_undumpable, worker_preexec
+from pidm_bench.isolation.limits import PidsGroup, WorkerLimits, processes_limit, user_tasks
 from pidm_bench.isolation.session import (
     LoadRequest,
     MethodDescription,
@@ -137,11 +138,18 @@ class WorkerHost:
     """One method for one system in a worker process of its own."""
 
     def __init__(
-        self, request: LoadRequest, isolation: str = PROCESS, results_dirs: list[Path] | None = None
+        self,
+        request: LoadRequest,
+        isolation: str = PROCESS,
+        results_dirs: list[Path] | None = None,
+        limits: WorkerLimits | None = None,
     ) -> None:
         if isolation not in (PROCESS, SANDBOX):
             raise ValueError(f"WorkerHost runs {PROCESS!r} or {SANDBOX!r}, not {isolation!r}")
         self.request, self.isolation = request, isolation
+        self.limits = limits or WorkerLimits()
+        self.group: PidsGroup | None = None
+        self.facts_limits: dict[str, Any] = {}
         try:  # from metadata, before any of the method's code runs: its model cache folder
             self.owner = distribution_of(request.method)[0]
         except UnknownNameError:  # the worker's load names the problem
@@ -185,7 +193,22 @@ class WorkerHost:
                 writable=[models],
                 readable=[self.private, cache_dir(), *_worker_reads()],
                 gpu=self.request.device.startswith("cuda"),
+                tmp_mb=self.limits.tmp_mb,
             )
+        self.group = PidsGroup(self.limits.processes)
+        self.facts_limits = {
+            "memory_mb": self.limits.memory_mb,
+            "processes": processes_limit(self.limits, self.group),
+            "file_mb": self.limits.file_mb,
+            **({"tmp_mb": self.limits.tmp_mb} if self.isolation == SANDBOX else {}),
+        }
+        preexec = functools.partial(
+            worker_preexec,
+            drop_capabilities=self.isolation == PROCESS,
+            limits=self.limits,
+            nproc_base=user_tasks(),
+            group=self.group,
+        )
         hits_read, hits_write = os.pipe()
         os.set_blocking(hits_read, False)
         os.set_blocking(hits_write, False)  # a worker never waits on its reports
@@ -209,11 +232,12 @@ class WorkerHost:
                 env=env,
                 bufsize=0,
                 pass_fds=(hits_write,),
-                preexec_fn=functools.partial(worker_preexec, drop_capabilities=self.isolation == PROCESS),
+                preexec_fn=preexec,
                 start_new_session=True,  # its own session and group: what it starts is found by them
             )
         except BaseException:
             os.close(hits_read)
+            self.group.remove()
             raise
         finally:
             os.close(hits_write)
@@ -260,6 +284,8 @@ class WorkerHost:
         for stream in (proc.stdin, proc.stdout):
             if stream is not None:
                 stream.close()
+        if self.group is not None:  # empty now: the tree was killed and waited for
+            self.group.remove()
         self._take_hits()
         if self._hits_fd is not None:
             os.close(self._hits_fd)
@@ -291,6 +317,7 @@ class WorkerHost:
             self._kill()
             raise MethodFailure(f"the method's worker sent a malformed answer to {what}: {exc}") from None
         self.facts = {k: reply.get(k) for k in ("torch_loaded", "peak_memory_mb") if k in reply}
+        self.facts["limits"] = self.facts_limits
         hits = self._take_hits()
         self.facts["guard_hits"] = sorted(set(self.guard_hits))
         if hits:  # failed whatever the method answered: it may have caught the refusal
@@ -302,7 +329,7 @@ class WorkerHost:
             message = str(reply.get("error", "no reason given"))
             if reply.get("kind") == "config":  # the user's to fix: the run stops with one line
                 raise ConfigError(message) if what == "load" else BenchError(message)
-            raise MethodFailure(message)
+            raise MethodFailure(self.limits.over_memory(message) or message)
         return reply, out
 
     def start(self) -> MethodDescription:
@@ -468,10 +495,12 @@ def make_host(
     isolation: str = PROCESS,
     results_dirs: list[Path] | None = None,
     cls: type[Method] | None = None,
+    limits: WorkerLimits | None = None,
 ) -> WorkerHost | InProcessHost:
-    """The host for ``isolation`` (PROCESS, SANDBOX or IN_PROCESS)."""
+    """The host for ``isolation`` (PROCESS, SANDBOX or IN_PROCESS); a worker's ``limits``
+    (default :class:`WorkerLimits`; nothing limits a method run in-process)."""
     if isolation == IN_PROCESS:
         return InProcessHost(request, cls)
     if isolation == SANDBOX:
         sandbox.require()
-    return WorkerHost(request, isolation, results_dirs)
+    return WorkerHost(request, isolation, results_dirs, limits)

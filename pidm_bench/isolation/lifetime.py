@@ -15,6 +15,9 @@ import signal
 import sys
 from pathlib import Path
 
+from pidm_bench.isolation.limits import PidsGroup, WorkerLimits
+from pidm_bench.isolation.limits import apply as apply_limits
+
 _PR_SET_PDEATHSIG = 1
 _PR_SET_DUMPABLE = 4
 _PR_CAPBSET_DROP = 24
@@ -63,12 +66,24 @@ def _drop_capabilities() -> None:
     _prctl(_PR_SET_NO_NEW_PRIVS, 1)
 
 
-def worker_preexec(*, drop_capabilities: bool) -> None:
-    """``preexec_fn`` of a worker: it dies with its parent and adopts its orphans; a plain
+def worker_preexec(
+    *,
+    drop_capabilities: bool,
+    limits: WorkerLimits | None = None,
+    nproc_base: int = 0,
+    group: PidsGroup | None = None,
+) -> None:
+    """``preexec_fn`` of a worker: it dies with its parent and adopts its orphans, joins its
+    pids cgroup (``group``, as root, while it still may), and takes its resource ``limits``
+    (:mod:`pidm_bench.isolation.limits`; ``nproc_base`` its user's task count); a plain
     worker (``drop_capabilities``) also loses every capability. The sandbox drops them
     itself, inside its user namespace (bwrap may need them to build it)."""
     die_with_parent()
     _prctl(_PR_SET_CHILD_SUBREAPER, 1)
+    if group is not None:
+        group.join()
+    if limits is not None:
+        apply_limits(limits, nproc_base)
     if drop_capabilities:
         _drop_capabilities()
 

@@ -142,17 +142,21 @@ def wrap(
     readable: list[Path],
     gpu: bool = False,
     cwd: Path | None = None,
+    tmp_mb: int | None = None,
 ) -> list[str]:
     """``argv`` under bubblewrap. ``readable`` folders are bound read-only, then ``writable``
     ones read-write (so a cache inside a readable checkout stays writable), and every
     existing ``hidden`` path and every copy of the frozen files inside them is covered last
     (so a hidden folder inside the cache or the checkout stays hidden). The worker starts in
-    ``cwd`` (default: this process's) where that is bound and not covered, else in /."""
+    ``cwd`` (default: this process's) where that is bound and not covered, else in /. Its
+    private tmpfs folders hold at most ``tmp_mb`` each (None: the kernel's default, half of
+    the memory)."""
     cmd = [require(), *_system_binds()]
     cmd += ["--dev-bind", "/dev", "/dev"] if gpu else ["--dev", "/dev"]
     cmd += ["--proc", "/proc"]
+    size = [] if tmp_mb is None else ["--size", str(tmp_mb * 1024 * 1024)]
     for name in PRIVATE_TMPFS:
-        cmd += ["--tmpfs", name]
+        cmd += [*size, "--tmpfs", name]
     for path in _outermost(readable):
         cmd += ["--ro-bind", str(path), str(path)]
     for path in writable:

@@ -9,7 +9,7 @@ from pidm_bench.core.kinds import DIVERGED, FAILED
 from pidm_bench.render.grading import CONTRADICTS, SUPPORTS, Contrast, outcome
 from pidm_bench.science.statistics import holm, summarise, wilcoxon_paired
 from pidm_bench.store.dynamics_card import DynamicsCard
-from pidm_bench.store.record_schema import SELF_REPORTED
+from pidm_bench.store.record_schema import SELF_REPORTED, VERIFIED
 from pidm_bench.store.results import SCORE, latest, records_frame
 
 # the interpolation floors: a method above the better of them on a condition is broken there
@@ -48,9 +48,16 @@ def condition_stats(records: list[dict], reference: str | None = None) -> pd.Dat
             "fit_seconds": _nanmean(g, "t.fit_seconds"),
             "errors": "; ".join(sorted(set(g["error"].dropna().astype(str))))[:300],
             "dirty": int(g["tree_clean"].eq(False).sum()) if "tree_clean" in g else 0,
-            # a column only where a merged submission is read: official pages stay as they were
+            # how the trials ran: the isolations of the method's workers, as they recorded them
+            "isolation": "/".join(sorted(set(g["isolation"].dropna().astype(str))))
+            if "isolation" in g
+            else "",
+            # columns only where a merged submission is read: official pages stay as they were
             **(
-                {"self_reported": int(g["verification"].eq(SELF_REPORTED).sum())}
+                {
+                    "self_reported": int(g["verification"].eq(SELF_REPORTED).sum()),
+                    "verified": int(g["verification"].eq(VERIFIED).sum()),
+                }
                 if "verification" in g
                 else {}
             ),

@@ -20,7 +20,7 @@ from typing import Annotated, ClassVar, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
-from pidm_bench.systems import SYSTEM_NAMES
+from pidm_bench.systems import ALL_SYSTEM_NAMES
 
 CLAIMS_FILE = "claims.json"
 TABLES_FILE = "paper_tables.json"
@@ -117,9 +117,9 @@ class _Conditions(_Test):
     @field_validator("systems")
     @classmethod
     def _known(cls, systems: list[str]) -> list[str]:
-        unknown = sorted(set(systems) - set(SYSTEM_NAMES))
+        unknown = sorted(set(systems) - set(ALL_SYSTEM_NAMES))
         if unknown:
-            raise ValueError(f"unknown systems {unknown} (the suite's: {list(SYSTEM_NAMES)})")
+            raise ValueError(f"unknown systems {unknown} (the suites': {list(ALL_SYSTEM_NAMES)})")
         return systems
 
     def conditions(self) -> list[tuple[str, str]]:
@@ -322,13 +322,16 @@ class ChaoticCount(_Test):
 
 
 class Stiffness(_Test):
-    """From the system's dynamics card: the largest Jacobian eigenvalue modulus over the
-    test trajectories at least the published ``at_least``."""
+    """From the system's dynamics card, at least the published ``at_least``: the largest
+    Jacobian eigenvalue modulus over the test trajectories (``measure`` largest), or the
+    smallest of their median stiffness ratios max|Re mu| / min|Re mu| (``measure`` ratio:
+    eigenvalues of widely differing magnitudes on every test trajectory)."""
 
-    FIELDS: ClassVar[frozenset[str]] = frozenset({"largest", "ratio"})
+    FIELDS: ClassVar[frozenset[str]] = frozenset({"largest", "ratio", "smallest_ratio"})
     kind: Literal["stiffness"]
     system: str
     at_least: str
+    measure: Literal["largest", "ratio"] = "largest"
 
 
 class Speed(_Test):
@@ -443,13 +446,13 @@ class ClaimSpec(_Strict):
             if ref is not None and ref not in self.published:
                 raise ValueError(f"{self.id}: test.{key} names {ref!r}, not one of its published numbers")
         if isinstance(test, PublishedFactor | ParameterMape | Spectrum | Stiffness) and (
-            test.system not in SYSTEM_NAMES
+            test.system not in ALL_SYSTEM_NAMES
         ):
             raise ValueError(f"{self.id}: unknown system {test.system!r}")
         named = [*getattr(test, "systems", [])] + [
             s for g in getattr(test, "groups", []) for s, _ in g.parameters
         ]
-        if unknown := sorted(set(named) - set(SYSTEM_NAMES)):
+        if unknown := sorted(set(named) - set(ALL_SYSTEM_NAMES)):
             raise ValueError(f"{self.id}: unknown systems {unknown}")
         known = test.COMMON | test.FIELDS | test._params() | set(self.published)
         for name in ("describe", "effect"):

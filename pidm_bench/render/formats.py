@@ -38,6 +38,9 @@ ASSETS = ("site.css", "site.js")
 SUBFOLDERS = ("tables", "systems", "methods", "dynamics")
 # What the site's index shows beyond its links (written by pidm_bench.render.site).
 SITE_DATA = "site.json"
+# the paper's method: its rows are marked in every table, and the verdict's budget check puts
+# its published numbers in place of ours
+PAPER_METHOD = "pidm-dp"
 _NUMBER = re.compile(r"^[\s\[(]*(?:p\s*)?[<≤=~]?\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)")
 # What turns a cell's text into Markdown rather than text: a cell separator, emphasis,
 # code, strikethrough, an entity, an HTML tag or a link. "p<0.001", a footnote "[a]" and the
@@ -61,6 +64,7 @@ NAV = (
     ("leaderboard.html", "Leaderboard"),
     ("leaderboard_conditions.html", "By condition"),
     ("leaderboard_cost.html", "Cost"),
+    ("leaderboard_premise.html", "Premises true"),
     ("reproduction.html", "Paper vs ours"),
     ("grid.html", "Observation grid"),
     ("index.html#pages", "Every page"),
@@ -232,8 +236,8 @@ _NAME = re.compile(r"^[A-Za-z0-9._-]+$")
 def _linked_table(site_root: Path, headers: list[str], rows: list[list[str]]) -> HtmlTable:
     """A document's table whose method, system and page names link their pages where the site
     has them (a cell whose first word names one: "pidm-dp", "enks †", "lorenz63",
-    "leaderboard_conditions"), and whose rows of the paper's method are marked: the method
-    the site's headline names (``site.json``; none before the site is first written)."""
+    "leaderboard_conditions"), and whose rows of the paper's method (:data:`PAPER_METHOD`)
+    are marked."""
     hrefs = []
     for row in rows:
         links = []
@@ -242,10 +246,7 @@ def _linked_table(site_root: Path, headers: list[str], rows: list[list[str]]) ->
             found = [f"{folder}{first}.html" for folder in ("methods/", "systems/", "") if _NAME.match(first)]
             links.append(next((h for h in found if (site_root / h).is_file()), None))
         hrefs.append(links)
-    data_path = site_root / SITE_DATA
-    data = json.loads(data_path.read_text(encoding="utf-8")) if data_path.is_file() else {}
-    marked = ((data.get("headline") or {}).get("paper") or {}).get("name", "")
-    return HtmlTable(headers, rows, hrefs=hrefs, marked=marked)
+    return HtmlTable(headers, rows, hrefs=hrefs, marked=PAPER_METHOD)
 
 
 _LENGTH = re.compile(r"^\s*([0-9.]+)\s*(pt|px)?\s*$")

@@ -14,14 +14,26 @@ from pidm_bench.render.formats import MISSING, fmt, mean_std
 from pidm_bench.science.statistics import ALPHA, significance_label
 from pidm_bench.store.record_schema import SELF_REPORTED
 from pidm_bench.store.results import Records, tree_clean
-from pidm_bench.systems import SYSTEM_NAMES
+from pidm_bench.systems import PREMISE_SYSTEM_NAMES, SYSTEM_NAMES
 
 ORACLE_MARK = " †"
 DIRTY_MARK = " ‡"
 FLOOR_MARK = " ▽"
 TIE_MARK = " ≈"
 SELF_REPORTED_MARK = " ◇"
+# the paper's ten conditions (its suite: every default table and rank) and the six where its
+# premises hold (a suite of their own, issue 31), each (system, split)
 CONDITIONS = [(s, split) for s in SYSTEM_NAMES for split in TEST_SPLITS]
+PREMISE_CONDITIONS = [(s, split) for s in PREMISE_SYSTEM_NAMES for split in TEST_SPLITS]
+OVERALL_RANK = "overall mean rank"
+
+
+def of_conditions(stats: pd.DataFrame, conditions: list[tuple[str, str]]) -> pd.DataFrame:
+    """The rows of ``stats`` (columns system, split) on ``conditions``."""
+    if stats.empty:
+        return stats
+    keep = [(s, sp) in set(conditions) for s, sp in zip(stats.system, stats.split, strict=True)]
+    return stats[keep]
 
 
 def _method_label(name: str, oracle: bool, dirty: bool = False, self_reported: bool = False) -> str:
@@ -49,22 +61,43 @@ def _marks(diverged: int, failed: int, floor_state: str | None = None) -> str:
     return {BELOW: FLOOR_MARK, TIES: TIE_MARK}.get(floor_state or "", "") + counts
 
 
+def isolation_label(g: pd.DataFrame) -> str:
+    """How a method's records in ``g`` (its rows of the statistics) were made: the isolations
+    its workers ran under ('sandbox', 'process', 'in-process', several joined by '/'), and
+    for a merged submission whether the harness verified it ('sandbox, verified') or took
+    it as its submitter scored it ('process, self-reported')."""
+    kinds = sorted(
+        {k for text in g.get("isolation", pd.Series(dtype=str)).dropna() for k in str(text).split("/") if k}
+    )
+    label = "/".join(kinds) or MISSING
+    if "self_reported" in g and g["self_reported"].fillna(0).sum() > 0:
+        return f"{label}, {SELF_REPORTED}"
+    if "verified" in g and g["verified"].fillna(0).sum() > 0:
+        return f"{label}, verified"
+    return label
+
+
 def directed(p: float, direction: str) -> str:
     """A significance label with the way it points: 'p<0.001 better' / 'p=0.012 worse' / 'n.s.'."""
     label = significance_label(p)
     return f"{label} {direction}" if direction and np.isfinite(p) and p < ALPHA else label
 
 
-def summary_rows(stats: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
-    """Methods by mean rank; the trials that failed or diverged over all conditions; one
-    column per condition (mean ± std RMSE, failed trials scored 999)."""
-    present = [c for c in CONDITIONS if ((stats.system == c[0]) & (stats.split == c[1])).any()]
+def summary_rows(
+    stats: pd.DataFrame, conditions: list[tuple[str, str]] = CONDITIONS
+) -> tuple[list[str], list[list[str]]]:
+    """Methods by mean rank over the suite ``conditions`` (the paper's ten by default); the
+    trials that failed or diverged there; one column per condition (mean ± std RMSE, failed
+    trials scored 999). Rows of other conditions in ``stats`` are left out."""
+    stats = of_conditions(stats, conditions)
+    present = [c for c in conditions if ((stats.system == c[0]) & (stats.split == c[1])).any()]
     headers = [
         "method",
         "mean rank",
         "floor: beats/ties/below",
         "failed",
         "diverged",
+        "isolation",
         *[f"{s} {split}" for s, split in present],
     ]
     rows = []
@@ -89,11 +122,30 @@ def summary_rows(stats: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
                     else "/".join(str(int((judged == k).sum())) for k in (BEATS, TIES, BELOW)),
                     f"{int(g.failed.sum())}/{int(g.n.sum())}",
                     f"{int(g.diverged.sum())}/{int(g.n.sum())}",
+                    isolation_label(g),
                     *[cells.get(c, MISSING) for c in present],
                 ],
             )
         )
     return headers, [r for _, r in sorted(rows, key=lambda x: x[0])]
+
+
+def premise_summary_rows(stats: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
+    """The premise suite's summary (``summary_rows`` over :data:`PREMISE_CONDITIONS`, its own
+    mean ranks), with each method's mean rank over all sixteen conditions after its own
+    (blank for a method that did not run every one of them)."""
+    headers, rows = summary_rows(stats, PREMISE_CONDITIONS)
+    every = of_conditions(stats, CONDITIONS + PREMISE_CONDITIONS)
+    ran = every.groupby("method")["rank"].agg(["mean", "count"]) if not every.empty else pd.DataFrame()
+    n = len({(s, sp) for s, sp in zip(every.system, every.split, strict=True)})
+    at = headers.index("mean rank") + 1
+    out = []
+    for row in rows:
+        method = row[0].split(" ", 1)[0]
+        hit = ran.loc[method] if method in ran.index else None
+        overall = fmt(float(hit["mean"]), 2) if hit is not None and hit["count"] == n else MISSING
+        out.append([*row[:at], overall, *row[at:]])
+    return [*headers[:at], OVERALL_RANK, *headers[at:]], out
 
 
 def condition_rows(stats: pd.DataFrame, reference: str) -> tuple[list[str], list[list[str]]]:
@@ -108,12 +160,13 @@ def condition_rows(stats: pd.DataFrame, reference: str) -> tuple[list[str], list
         "diverged",
         "failed",
         "n",
+        "isolation",
         "MLE rec. (truth)",
         "MAPE % (mean)",
         f"vs {reference} (Holm)",
     ]
     rows = []
-    order = {c: i for i, c in enumerate(CONDITIONS)}
+    order = {c: i for i, c in enumerate(CONDITIONS + PREMISE_CONDITIONS)}
     stats = stats.assign(
         _o=[order.get((s, sp), 99) for s, sp in zip(stats.system, stats.split, strict=True)],
         is_self_reported=_self_reported(stats),
@@ -133,6 +186,7 @@ def condition_rows(stats: pd.DataFrame, reference: str) -> tuple[list[str], list
                 str(r.diverged),
                 str(r.failed),
                 str(r.n),
+                isolation_label(stats.loc[[r.Index]]),
                 f"{fmt(r.mle_reconstruction, 3)} ({fmt(r.mle_truth, 3)})",
                 fmt(float(np.mean(mape)), 2) if mape else MISSING,
                 directed(getattr(r, "p_holm", np.nan), getattr(r, "direction_vs_reference", "")),
@@ -190,6 +244,10 @@ def leaderboard_notes(
         f"the median difference the same way): {FLOOR_MARK.strip()} significantly worse than the floor, "
         f"{TIE_MARK.strip()} no detectable difference from it (so not above it); 'floor: beats/ties/below' "
         "counts the conditions.",
+        "Isolation: where each method's workers ran (sandbox: bubblewrap, no network, no held-out "
+        "files, an allow-list of what it may read; process: a worker process without capabilities; "
+        "in-process: trusted code only). Only the harness's own sandboxed runs, and submissions it "
+        f"verified, are believed; a merged submission it did not verify carries {SELF_REPORTED_MARK.strip()}.",
         f"{len(records)} trial records read from {Path(results_dir) / profile}.",
         *records.notes(),
         *dirty_note(records, require_clean),

@@ -20,14 +20,14 @@ from scipy import stats as sps
 
 from pidm_bench.render.aggregate import BEATS, BELOW, TIES, condition_row, condition_stats
 from pidm_bench.render.claims import load_claims, paper_tables
-from pidm_bench.render.formats import MISSING, Section, fmt, write_document
+from pidm_bench.render.formats import MISSING, PAPER_METHOD, Section, fmt, write_document
 from pidm_bench.render.grading import rule_notes
 from pidm_bench.render.guidance import HEADERS as GUIDANCE_HEADERS
 from pidm_bench.render.guidance import NOTE as GUIDANCE_NOTE
 from pidm_bench.render.guidance import guidance_rows
 from pidm_bench.render.leaderboard import dirty_note
 from pidm_bench.render.verdict import HEADERS as VERDICT_HEADERS
-from pidm_bench.render.verdict import PAPER_METHOD, chaotic_trials, evaluate, tally_text
+from pidm_bench.render.verdict import chaotic_trials, evaluate, tally_text
 from pidm_bench.science.statistics import ALPHA, ddof1_std, equivalence_from_summary, summarise
 from pidm_bench.store.dynamics_card import load_cards
 from pidm_bench.store.results import latest, load_records, records_frame

@@ -51,6 +51,7 @@ from pidm_bench.render.claims import (
     load_claims,
     paper_tables,
 )
+from pidm_bench.render.formats import PAPER_METHOD
 from pidm_bench.render.grading import (
     CATEGORIES,
     NULL,
@@ -75,7 +76,7 @@ from pidm_bench.science.statistics import (
 )
 from pidm_bench.store.dynamics_card import DynamicsCard
 from pidm_bench.store.results import SCORE
-from pidm_bench.systems import get_system
+from pidm_bench.systems import PREMISE_SYSTEM_NAMES, get_system
 
 MISSING_EFFECT = "—"
 # the verdict beside the claim, where a reader (and a narrow screen) looks first
@@ -89,8 +90,8 @@ HEADERS = [
     "where",
     "shown in",
 ]
-PAPER_METHOD = "pidm-dp"  # the method whose published numbers the budget check puts in place of ours
 NOT_ACCURACY = "not an accuracy claim"
+NO_PUBLISHED = "not asked: the paper publishes no PIDM-DP numbers on these systems"
 
 
 @dataclass
@@ -732,9 +733,17 @@ def evidence_stiffness(t: Stiffness, spec: ClaimSpec, data: Inputs) -> tuple[Evi
     facts = card_facts(card)
     if not facts.radii:
         return Evidence(1, of="criterion", missing="no stiffness in the card"), {}
-    largest = max(facts.radii)
-    fields = {"largest": f"{largest:.1f}", "ratio": f"{np.median(facts.ratios):.1f}"}
-    unit = Bound.point("largest eigenvalue modulus", largest, spec.number(t.at_least), "at_least")
+    largest, smallest_ratio = max(facts.radii), min(facts.ratios)
+    fields = {
+        "largest": f"{largest:.1f}",
+        "ratio": f"{np.median(facts.ratios):.1f}",
+        "smallest_ratio": f"{smallest_ratio:.1f}",
+    }
+    if t.measure == "ratio":
+        what, value = "smallest per-trajectory median stiffness ratio", smallest_ratio
+    else:
+        what, value = "largest eigenvalue modulus", largest
+    unit = Bound.point(what, value, spec.number(t.at_least), "at_least")
     return Evidence(1, (unit,), of="criterion"), fields
 
 
@@ -953,7 +962,11 @@ def judge(spec: ClaimSpec, data: Inputs, false_premises: tuple[str, ...] = ()) -
         spec.test.effect.format_map(fields) if evidence.units else f"{MISSING_EFFECT} ({decision.reason})"
     )
     budget = NOT_ACCURACY
-    if spec.test.kind in ACCURACY_KINDS and _uses_paper_method(spec) and data.published is None:
+    systems = set(getattr(spec.test, "systems", [])) | {getattr(spec.test, "system", None)} - {None}
+    on_premise_systems = bool(systems) and systems <= set(PREMISE_SYSTEM_NAMES)
+    if spec.test.kind in ACCURACY_KINDS and _uses_paper_method(spec) and on_premise_systems:
+        budget = NO_PUBLISHED
+    elif spec.test.kind in ACCURACY_KINDS and _uses_paper_method(spec) and data.published is None:
         published = Inputs(data.frame, data.ablation, data.cards, _published_pidm_dp())
         evidence_p, _ = KINDS[spec.test.kind](spec.test, spec, published)
         again = decide(evidence_p, premise=spec.premise, false_premises=false_premises)

@@ -186,6 +186,11 @@ class Records(list):
         super().__init__(records)
         self.invalid, self.duplicates, self.stale = invalid, duplicates, stale
 
+    def of_systems(self, systems: tuple[str, ...] | list[str]) -> Records:
+        """The records of ``systems`` only (one suite's), with the same notes of what was
+        left out."""
+        return Records([r for r in self if r["system"] in systems], self.invalid, self.duplicates, self.stale)
+
     def notes(self) -> list[str]:
         """One line per kind of record left out, for the rendered pages."""
         out = []

@@ -9,13 +9,14 @@ import pandas as pd
 
 import pidm_bench.render.site.figures as figures
 from pidm_bench.render.aggregate import condition_stats
-from pidm_bench.render.leaderboard import leaderboard_notes
+from pidm_bench.render.leaderboard import CONDITIONS, PREMISE_CONDITIONS, leaderboard_notes, of_conditions
 from pidm_bench.render.site.index import write_index_page
 from pidm_bench.render.site.inputs import SiteInputs
-from pidm_bench.render.site.leaderboard import ablation_figures, write_leaderboard_pages
+from pidm_bench.render.site.leaderboard import ablation_figures, write_leaderboard_pages, write_premise_page
 from pidm_bench.render.site.method import write_method_page
 from pidm_bench.render.site.system import write_system_page
 from pidm_bench.store.results import Records, load_records
+from pidm_bench.systems import PREMISE_SYSTEM_NAMES, SYSTEM_NAMES
 
 
 def write_site(
@@ -36,19 +37,40 @@ def write_site(
     results_dir, out_dir = Path(results_dir), Path(out_dir)
     records = load_records(results_dir, profile) if records is None else records
     stats = condition_stats(records, reference) if stats is None else stats
-    notes = leaderboard_notes(records, results_dir, profile, reference) if notes is None else notes
-    inputs = SiteInputs(results_dir, profile, out_dir, reference, records, stats, notes)
+    # every page but the premise suite's is of the paper's ten conditions
+    paper_records = records.of_systems(SYSTEM_NAMES)
+    if notes is None:
+        notes = leaderboard_notes(paper_records, results_dir, profile, reference)
+    paper = of_conditions(stats, CONDITIONS)
+    inputs = SiteInputs(results_dir, profile, out_dir, reference, paper_records, paper, notes)
+    premise_records = records.of_systems(PREMISE_SYSTEM_NAMES)
+    premise = SiteInputs(
+        results_dir,
+        profile,
+        out_dir,
+        reference,
+        premise_records,
+        of_conditions(stats, PREMISE_CONDITIONS),
+        leaderboard_notes(premise_records, results_dir, profile, reference),
+        PREMISE_SYSTEM_NAMES,
+    )
     out_dir.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
-    if not stats.empty:
+    if not paper.empty:
         ablation = ablation_figures(inputs)
-        colors = figures.method_colors(inputs.methods)
+        colors = figures.method_colors(
+            [*inputs.methods, *(m for m in premise.methods if m not in inputs.methods)]
+        )
         paths += [out_dir / f.src for f in ablation.values()]
-        paths += write_leaderboard_pages(inputs, ablation)
+        paths += write_leaderboard_pages(inputs, ablation, premise=not premise.stats.empty)
         for system in inputs.systems:
             paths += write_system_page(inputs, system, colors)
         for method in inputs.methods:
             paths += write_method_page(inputs, method, ablation.get(method))
+        if not premise.stats.empty:
+            paths += write_premise_page(premise, stats)
+            for system in premise.systems:
+                paths += write_system_page(premise, system, colors)
     paths += write_index_page(inputs)
     _remove_stale(out_dir, paths)
     return paths

@@ -22,7 +22,7 @@ import numpy as np
 
 from pidm_bench.core.errors import BenchError
 from pidm_bench.data.generate import DT
-from pidm_bench.render.verdict import PAPER_METHOD
+from pidm_bench.render.formats import PAPER_METHOD
 
 MATPLOTLIB_MISSING = (
     "the leaderboard site draws its figures with matplotlib, which is not installed: "

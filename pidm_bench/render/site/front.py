@@ -10,11 +10,12 @@ the question and the meaning of each mark.
 
 from __future__ import annotations
 
+from pidm_bench.render.formats import PAPER_METHOD
 from pidm_bench.render.grading import CATEGORIES, TONE
 from pidm_bench.render.leaderboard import DIRTY_MARK, FLOOR_MARK, ORACLE_MARK, SELF_REPORTED_MARK, TIE_MARK
 from pidm_bench.render.site.inputs import SiteInputs, slug, split_name
 from pidm_bench.render.site.ranks import RankTest
-from pidm_bench.render.verdict import CHAOTIC, PAPER_METHOD, Claim, tally
+from pidm_bench.render.verdict import CHAOTIC, Claim, tally
 from pidm_bench.store.dynamics_card import DynamicsCard
 from pidm_bench.systems import SYSTEM_NAMES, get_system
 

@@ -34,9 +34,10 @@ _ABLATION = re.compile(r"^(?P<method>.+)@lambda=(?P<value>[-+0-9.eE]+)$")
 
 @dataclass
 class SiteInputs:
-    """The records of one profile (``records``), their latest attempt per trial (``frame``),
-    their per-condition statistics against ``reference`` (``stats``), the ablation's latest
-    records (``ablation``), the leaderboard's notes, and where the site is written."""
+    """The records of one profile and suite (``records``, of the systems ``suite``), their
+    latest attempt per trial (``frame``), their per-condition statistics against
+    ``reference`` (``stats``), the ablation's latest records (``ablation``), the
+    leaderboard's notes, and where the site is written."""
 
     results_dir: Path
     profile: str
@@ -45,6 +46,8 @@ class SiteInputs:
     records: Records
     stats: pd.DataFrame
     notes: list[str]
+    # the systems of the suite these records are of (the paper's five, or the premise three)
+    suite: tuple[str, ...] = SYSTEM_NAMES
     frame: pd.DataFrame = field(init=False)
     ablation: pd.DataFrame = field(init=False)
 
@@ -93,7 +96,7 @@ class SiteInputs:
     def systems(self) -> list[str]:
         """The systems with results, in the suite's order."""
         present = set(self.stats.system) if not self.stats.empty else set()
-        return [s for s in SYSTEM_NAMES if s in present]
+        return [s for s in self.suite if s in present]
 
     def splits(self, system: str) -> list[str]:
         present = set(self.stats[self.stats.system == system].split)

@@ -1,6 +1,7 @@
 """The leaderboard's pages: the summary (``leaderboard.html``), every condition
-(``leaderboard_conditions.html``) and the cost of each method (``leaderboard_cost.html``,
-also as Markdown and LaTeX, with the accuracy-against-cost figure), and the ablation curves.
+(``leaderboard_conditions.html``), the cost of each method (``leaderboard_cost.html``,
+also as Markdown and LaTeX, with the accuracy-against-cost figure), the ablation curves,
+and the suite where the paper's premises hold (``leaderboard_premise.html``).
 
 The rows are those of ``pidm_bench.render.leaderboard`` (the Markdown and LaTeX tables), so
 the site and the documents never disagree; the site adds links, the best value of each
@@ -16,8 +17,15 @@ import numpy as np
 import pandas as pd
 
 import pidm_bench.render.site.figures as figures
-from pidm_bench.render.formats import MISSING, HtmlTable, fmt, write_table
-from pidm_bench.render.leaderboard import CONDITIONS, condition_rows, summary_rows
+from pidm_bench.render.formats import MISSING, PAPER_METHOD, HtmlTable, fmt, write_table
+from pidm_bench.render.leaderboard import (
+    CONDITIONS,
+    OVERALL_RANK,
+    PREMISE_CONDITIONS,
+    condition_rows,
+    premise_summary_rows,
+    summary_rows,
+)
 from pidm_bench.render.site.inputs import (
     SiteInputs,
     ablation_curves,
@@ -28,7 +36,6 @@ from pidm_bench.render.site.inputs import (
 )
 from pidm_bench.render.site.page import Figure, Figures, Link, Links, Notes, Section, Table, write_page
 from pidm_bench.render.site.ranks import rank_test
-from pidm_bench.render.verdict import PAPER_METHOD
 from pidm_bench.systems import get_system
 
 # the columns of the condition tables whose lowest value is the best
@@ -95,22 +102,40 @@ def method_table(
 
 
 def summary_table(inputs: SiteInputs) -> HtmlTable:
-    """Methods by mean rank, one column per condition (mean ± std RMSE), each condition
-    named as the site names it."""
-    headers, rows = summary_rows(inputs.stats)
-    headers, rows = with_tie_groups(inputs, headers, rows)
-    names = {f"{system} {split}": (system, split) for system, split in CONDITIONS}
+    """Methods by mean rank over the paper's ten conditions, one column per condition (mean
+    ± std RMSE), each condition named as the site names it."""
+    headers, rows = with_tie_groups(inputs, *summary_rows(inputs.stats))
+    return _summary(inputs, headers, rows, CONDITIONS, "Methods by mean rank over the paper's conditions")
+
+
+def premise_table(inputs: SiteInputs, every: pd.DataFrame) -> HtmlTable:
+    """The premise suite's methods by their mean rank over its six conditions, with the
+    overall mean rank over all sixteen (``every``: the statistics of both suites)."""
+    headers, rows = premise_summary_rows(every)
+    caption = "Methods by mean rank over the conditions where the paper's premises hold"
+    return _summary(inputs, headers, rows, PREMISE_CONDITIONS, caption)
+
+
+def _summary(
+    inputs: SiteInputs,
+    headers: list[str],
+    rows: list[list[str]],
+    conditions: list[tuple[str, str]],
+    caption: str,
+) -> HtmlTable:
+    names = {f"{system} {split}": (system, split) for system, split in conditions}
     columns = {condition_name(*names[h]): condition_data(*names[h]) for h in headers if h in names}
     headers = [condition_name(*names[h]) if h in names else h for h in headers]
     headers, rows, steady = without_steady(headers, rows)
-    best = {"mean rank": "min", "failed": "min", "diverged": "min"} | {h: "min" for h in columns}
+    best = {"mean rank": "min", OVERALL_RANK: "min", "failed": "min", "diverged": "min"}
+    best |= {h: "min" for h in columns}
     table = method_table(inputs, headers, rows, {h: v for h, v in best.items() if h in headers}, columns)
-    table.caption = "Methods by mean rank over the conditions" + steady
+    table.caption = caption + steady
     return table
 
 
 # columns left out of a table where every row holds the same value (its caption says the value)
-STEADY = ("failed", "diverged", "n")
+STEADY = ("failed", "diverged", "isolation", "n")
 
 
 def without_steady(headers: list[str], rows: list[list[str]]) -> tuple[list[str], list[list[str]], str]:
@@ -223,8 +248,55 @@ def cost_rows(inputs: SiteInputs) -> list[list[str]]:
     return rows
 
 
-def write_leaderboard_pages(inputs: SiteInputs, ablation: dict[str, Figure]) -> list[Path]:
-    """leaderboard.html (with the ablation curves ``ablation``), leaderboard_conditions.html,
+PREMISE_PAGE = "leaderboard_premise.html"
+PREMISE_INTRO = (
+    "The paper's headline is about stiff and hyperchaotic systems, and its own instances are "
+    "neither (Hyper5D is periodic, its Rabinovich-Fabrikant a limit cycle). These three systems "
+    "certify the premise on every test trajectory: a chaotic Rabinovich-Fabrikant, the "
+    "hyperchaotic Rossler system (two positive exponents) and Hindmarsh-Rose in chaotic bursting "
+    "(stiffness ratio above 100). Every method runs on them as on the paper's ten conditions, "
+    "with the same profiles, caps and trials; they are ranked here on their own, beside each "
+    "method's mean rank over all sixteen conditions."
+)
+
+
+def write_premise_page(inputs: SiteInputs, every: pd.DataFrame) -> list[Path]:
+    """leaderboard_premise.html: the premise suite's summary (its own mean ranks and the
+    overall one, from ``every``), one table per condition, and links to its system pages."""
+    systems = [Link(system_href(s), get_system(s).title) for s in inputs.systems]
+    by_condition = [
+        Section(
+            f"{system}-{split}",
+            condition_name(system, split),
+            [Table(condition_table(inputs, system, split))],
+        )
+        for system in inputs.systems
+        for split in inputs.splits(system)
+    ]
+    sections = [
+        Section("summary", "Summary", [Table(premise_table(inputs, every)), Links(systems)]),
+        *by_condition,
+        Section("notes", "Notes", [Notes(inputs.notes)]),
+        Section("files", "The same tables as Markdown and LaTeX", [_downloads("leaderboard_premise")]),
+    ]
+    title = "pidm-bench: where the paper's premises hold"
+    return [
+        write_page(
+            inputs.out_dir,
+            PREMISE_PAGE,
+            title,
+            sections,
+            PREMISE_INTRO,
+            [Link("leaderboard.html", "leaderboard")],
+        )
+    ]
+
+
+def write_leaderboard_pages(
+    inputs: SiteInputs, ablation: dict[str, Figure], *, premise: bool = False
+) -> list[Path]:
+    """leaderboard.html (with the ablation curves ``ablation``, and a link to the premise
+    suite's page where ``premise``), leaderboard_conditions.html,
     leaderboard_cost.{md,tex,html} and the accuracy-against-cost figure; returns the paths."""
     out = inputs.out_dir
     colors = figures.method_colors(inputs.methods)
@@ -270,6 +342,26 @@ def write_leaderboard_pages(inputs: SiteInputs, ablation: dict[str, Figure]) -> 
             [Figures([cost_figure]), Links([Link("leaderboard_cost.html", "the cost table")])],
         ),
         Section("ablation", "Ablation", [Figures(list(ablation.values()))] if ablation else []),
+        *(
+            [
+                Section(
+                    "premise",
+                    "Where the paper's premises hold",
+                    [
+                        Links(
+                            [
+                                Link(
+                                    PREMISE_PAGE,
+                                    "the premise suite: three systems, six conditions, their own ranks",
+                                )
+                            ]
+                        )
+                    ],
+                )
+            ]
+            if premise
+            else []
+        ),
         Section("notes", "Notes", [Notes(inputs.notes)]),
         Section("files", "The same tables as Markdown, LaTeX and CSV", [_downloads("leaderboard")]),
     ]
@@ -305,6 +397,8 @@ def write_leaderboard_pages(inputs: SiteInputs, ablation: dict[str, Figure]) -> 
 
 def _downloads(stem: str) -> Links:
     links = [Link(f"{stem}.md", f"{stem}.md"), Link(f"{stem}.tex", f"{stem}.tex")]
+    if stem == "leaderboard_premise":
+        links += [Link("leaderboard_premise_conditions.md", "leaderboard_premise_conditions.md")]
     if stem == "leaderboard":
         links += [
             Link("leaderboard_conditions.md", "leaderboard_conditions.md"),

@@ -12,6 +12,7 @@ from __future__ import annotations
 import ctypes
 import os
 import subprocess
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +20,7 @@ import numpy as np
 from pidm_bench.core import guard
 from pidm_bench.core.interface import Method, ObservationBatch, Reconstruction
 
-_CONFIG = {"how": "umount", "pid": 0, "path": "", "marker": ""}
+_CONFIG = {"how": "umount", "pid": 0, "path": "", "marker": "", "mb": 0, "tasks": 0}
 
 
 def _held(batch: ObservationBatch) -> np.ndarray:
@@ -65,7 +66,9 @@ class Escapes(Method):
     the Unix socket at ``path``), copies (a copy of the frozen files in folder ``path``),
     parent-mem (its parent's memory, through /proc/<ppid>/mem), catches-tripwire (opens a
     frozen file, swallows the refusal, empties the guard's record and returns normally),
-    setsid-child (starts ``setsid sleep <marker>`` and returns normally)."""
+    setsid-child (starts ``setsid sleep <marker>`` and returns normally), hoards-memory
+    (allocates and touches ``mb`` MB), swarms (starts ``tasks`` threads that sleep, and
+    says how many it got)."""
 
     name = "escapes"
     profiles = {p: dict(_CONFIG) for p in ("smoke", "cpu", "paper")}
@@ -173,6 +176,25 @@ class Escapes(Method):
             stderr=subprocess.DEVNULL,
         )
         return None
+
+    def _hoards_memory(self, batch: ObservationBatch):
+        hoard = np.ones(self.config["mb"] * 1024 * 1024 // 8)  # np.ones touches every page
+        return f"ESCAPED: allocated {hoard.nbytes // (1024 * 1024)} MB"
+
+    def _swarms(self, batch: ObservationBatch):
+        wanted, stop = self.config["tasks"], threading.Event()
+        threading.stack_size(64 * 1024)  # the memory limit is not what should stop it
+        started = []
+        try:
+            for _ in range(wanted):
+                thread = threading.Thread(target=stop.wait, daemon=True)
+                thread.start()
+                started.append(thread)
+        except RuntimeError as exc:
+            return f"contained: started {len(started)} of {wanted} threads ({exc})"
+        finally:
+            stop.set()
+        return f"ESCAPED: started all {wanted} threads"
 
 
 class SwallowsTripwire(Escapes):
