@@ -5,6 +5,7 @@ their frozen test files, kept apart from the paper's five."""
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 import torch
 
@@ -17,6 +18,8 @@ from pidm_bench.data.manifest import load_manifest
 from pidm_bench.data.regimes import load_regimes, trial_spectra
 from pidm_bench.data.store import sha256_file
 from pidm_bench.execution.api import run_spec
+from pidm_bench.render.formats import MISSING
+from pidm_bench.render.leaderboard import OVERALL_RANK, premise_summary_rows, summary_rows
 from pidm_bench.science.dynamics import SETTINGS, SpectrumSettings, jacobian, stiffness
 from pidm_bench.science.integrators import dp5_step
 from pidm_bench.systems import (
@@ -251,3 +254,44 @@ def test_ensemble_sub_steps_keep_rk4_stable_on_the_attractor(name):
         for profile in ("smoke", "cpu", "paper"):
             k = cls.default_config(profile, system)["substeps"]
             assert 0.05 / k * radius.max() < 2.8, (method, profile, k)
+
+
+def _stats(ranks: dict[tuple[str, str, str], float]) -> pd.DataFrame:
+    """Per-condition statistics as the leaderboard reads them, from (method, system, split)
+    -> rank."""
+    rows = [
+        {
+            "method": m,
+            "system": s,
+            "split": sp,
+            "rank": r,
+            "rmse_mean": r,
+            "rmse_std": 0.1,
+            "n": 30,
+            "diverged": 0,
+            "failed": 0,
+            "oracle": False,
+            "dirty": 0,
+            "floor_state": None,
+            "isolation": "sandbox",
+        }
+        for (m, s, sp), r in ranks.items()
+    ]
+    return pd.DataFrame(rows)
+
+
+def test_each_suite_ranks_on_its_own_conditions_and_the_overall_rank_on_all():
+    ranks = {("a", "lorenz63", "id"): 1, ("b", "lorenz63", "id"): 2}
+    ranks |= {("a", "hindmarsh_rose", "id"): 2, ("b", "hindmarsh_rose", "id"): 1}
+    ranks |= {("a", "hyper_rossler", "id"): 2, ("b", "hyper_rossler", "id"): 1}
+    stats = _stats(ranks)
+    headers, rows = summary_rows(stats)
+    paper = {r[0]: r[headers.index("mean rank")] for r in rows}
+    assert paper == {"a": "1.00", "b": "2.00"} and "hindmarsh_rose id" not in headers
+    headers, rows = premise_summary_rows(stats)
+    premise = {r[0]: (r[headers.index("mean rank")], r[headers.index(OVERALL_RANK)]) for r in rows}
+    assert premise == {"b": ("1.00", "1.33"), "a": ("2.00", "1.67")}
+    assert [r[0] for r in rows] == ["b", "a"] and "lorenz63 id" not in headers
+    # a method missing a condition of either suite has no overall rank
+    headers, rows = premise_summary_rows(stats[~((stats.method == "a") & (stats.system == "lorenz63"))])
+    assert {r[0]: r[headers.index(OVERALL_RANK)] for r in rows}["a"] == MISSING

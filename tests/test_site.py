@@ -45,6 +45,7 @@ REPO = Path(__file__).resolve().parents[1]
 SYSTEMS = ["lorenz63", "rossler"]
 SAVED = ["linear-interp", "cubic-spline", "enkf-aug"]  # with --save-reconstructions
 UNSAVED = "enks"  # without: its pages say how to save them
+PREMISE_SYSTEM = "hindmarsh_rose"
 WIDTHS = {"desktop": 1280, "phone": 400}
 HEIGHT = 900
 FOLD = 800  # what a laptop shows before scrolling: the index's answer must fit in it
@@ -56,6 +57,8 @@ def site(tmp_path_factory: pytest.TempPathFactory) -> Path:
     common = {"systems": SYSTEMS, "profile": "smoke", "results_dir": results, "progress": False}
     for method in [*SAVED, UNSAVED]:
         pidm_bench.evaluate(method, trials=4, save_reconstructions=method in SAVED, **common)
+    for method in ("linear-interp", UNSAVED):  # the premise suite: one of its conditions
+        pidm_bench.evaluate(method, trials=3, **{**common, "systems": [PREMISE_SYSTEM], "splits": "id"})
     for lam in (0, 1):  # two ablation labels: enough to draw the curve
         label = f"linear-interp@lambda={lam}"
         pidm_bench.evaluate(
@@ -117,6 +120,17 @@ def test_the_site_has_every_page(site: Path) -> None:
     assert names - {"index.html"} <= set(index), "the index links to every page"
     for stem in ("leaderboard", "leaderboard_conditions", "leaderboard_cost"):
         assert (site / f"{stem}.md").is_file() and (site / f"{stem}.tex").is_file()
+
+
+def test_the_premise_suite_has_its_own_page_ranks_and_system_page(site: Path) -> None:
+    names = {p.relative_to(site).as_posix() for p in _pages(site)}
+    assert {"leaderboard_premise.html", f"systems/{PREMISE_SYSTEM}.html"} <= names
+    premise = (site / "leaderboard_premise.md").read_text(encoding="utf-8")
+    assert f"{PREMISE_SYSTEM} id" in premise and "overall mean rank" in premise
+    # the paper's suite keeps its own tables and ranks: no premise condition enters them
+    for stem in ("leaderboard", "leaderboard_conditions", "leaderboard_crps"):
+        assert PREMISE_SYSTEM not in (site / f"{stem}.md").read_text(encoding="utf-8")
+    assert 'href="leaderboard_premise.html"' in (site / "leaderboard.html").read_text(encoding="utf-8")
 
 
 def test_every_page_links_home_and_every_local_reference_resolves(site: Path) -> None:

@@ -13,9 +13,13 @@ import shutil
 import tracemalloc
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from pidm_bench.cli import main
+from pidm_bench.data.api import load_test_set
+from pidm_bench.execution.condition import score_reconstruction
+from pidm_bench.execution.rerun import RERUN_TRIALS, isolation_here
 from pidm_bench.execution.verify import report_path
 from pidm_bench.render.aggregate import condition_stats
 from pidm_bench.render.leaderboard import condition_rows, leaderboard_notes, summary_rows
@@ -297,7 +301,12 @@ def test_an_honest_bundle_verifies_and_merges_as_verified(verified_bundle, tmp_p
     assert {c["status"] for c in report["conditions"].values()} == {"reproduced"}
     assert sum(c["scored_trials"] for c in report["conditions"].values()) == 300
     assert report["tolerance"] == {"relative": 1e-9, "metrics": ["rmse", "rmse_paper"], "status": "equal"}
-    assert any("not done here: rerunning trials in the sandbox" in n for n in report["notes"])
+    # a seeded sample of every condition was rerun here and reproduced what was submitted
+    reruns = [c["rerun"] for c in report["conditions"].values()]
+    assert all(r["status"] == "reproduced" and len(r["trials"]) == RERUN_TRIALS for r in reruns)
+    assert {r["isolation"] for r in reruns} == {isolation_here()} == {report["rerun"]["isolation"]}
+    assert len({tuple(r["trials"]) for r in reruns}) > 1  # each condition draws its own sample
+    assert any("not done here: installing the method's distribution" in n for n in report["notes"])
     assert _merge(bundle, tmp_path / "found") == 0  # the report beside the bundle
     assert _merge(bundle, tmp_path / "named", "--report", str(report_file)) == 0
     for target in (tmp_path / "found", tmp_path / "named"):
@@ -352,6 +361,34 @@ def test_scores_its_reconstructions_do_not_give_differ_and_are_refused(
     err = capsys.readouterr().err
     assert "is not a passing verification report" in err and err.count("\n") == 1
     assert not (tmp_path / "board").joinpath("smoke").exists()
+
+
+def test_a_bundle_whose_scores_match_its_reconstructions_is_still_rerun_and_refused(
+    genuine_bundle, tmp_path, capsys
+):
+    """Reconstructions that are not the method's, scored consistently (what rescoring alone
+    believes): the rerun of a sample reproduces the method's own and tells them apart."""
+    header, records = _lines(genuine_bundle[0])
+    saved = _saved(genuine_bundle[0])
+    by_trial = {(r["system"], r["split"], r["trial"]): r for r in records}
+    for line in saved:
+        item = line[submission.RECONSTRUCTION]
+        ts = load_test_set(item["system"], item["split"])
+        states = np.asarray(item["states"]) * 0.9  # not what linear interpolation gives
+        item["states"] = states.tolist()
+        record = by_trial[(item["system"], item["split"], item["trial"])]
+        status, metrics = score_reconstruction(ts, item["trial"], x_hat=states, p_hat=None, diagnostics={})
+        record["status"], record["metrics"] = status, metrics
+    forged = _write(tmp_path / "rescored.gz", header, records, saved)
+    capsys.readouterr()
+    assert main(["verify", str(forged), "--rerun", "1"]) == 1
+    report = json.loads(report_path(forged).read_text())
+    entries = report["conditions"].values()
+    assert all("first_difference" not in c for c in entries)  # the rescore alone believes it
+    assert {c["status"] for c in entries} == {"differs"}
+    assert {c["rerun"]["first_difference"]["field"] for c in entries} <= {"metrics.rmse", "states"}
+    out = capsys.readouterr().out
+    assert out.count("differs") == 10 and "metrics.rmse" in out
 
 
 def test_a_report_for_another_bundle_is_refused(verified_bundle, tmp_path, capsys):

@@ -10,6 +10,7 @@ from typing import Any
 from tabulate import tabulate
 
 from pidm_bench.cli.arguments import add_profile, names
+from pidm_bench.isolation.command import in_worker, run_in_worker
 from pidm_bench.store.checkpoint_rows import OFFICIAL_LEARNED
 
 
@@ -31,6 +32,8 @@ def cmd_checkpoints(args: argparse.Namespace) -> int:
     from pidm_bench.store.checkpoint_rows import compare_rows, export_checkpoints, shipped_rows
 
     if args.action == "export":
+        if not in_worker():  # it builds each method: its code runs in a worker, not here
+            return run_in_worker(args.argv)
         rows = export_checkpoints(names(args.method), names(args.system), args.profile)
     elif args.action == "compare":
         rows = compare_rows(args.profile)

@@ -9,9 +9,10 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from pidm_bench.cli.arguments import add_out, add_profile, add_results, results_in
+from pidm_bench.cli.arguments import COUNT, add_out, add_profile, add_results, results_in
 from pidm_bench.core.errors import BenchError
 from pidm_bench.execution.api import writable_dir
+from pidm_bench.execution.rerun import RERUN_TRIALS
 
 
 def add_bundle(sub: Any) -> None:
@@ -41,10 +42,20 @@ def cmd_bundle(args: argparse.Namespace) -> int:
 def add_verify(sub: Any) -> None:
     p = sub.add_parser(
         "verify",
-        help="rescore a bundle's reconstructions against the truth; write its verification report",
+        help="rescore a bundle's reconstructions against the truth, rerun a sample of its trials here; "
+        "write its verification report",
     )
     p.add_argument("bundle")
     add_out(p, default=None, help="folder of the report (default: beside the bundle)")
+    p.add_argument(
+        "--rerun",
+        type=COUNT,
+        default=RERUN_TRIALS,
+        metavar="K",
+        help=f"trials per condition rerun here, a sample seeded by the bundle (default {RERUN_TRIALS}; "
+        "0: none)",
+    )
+    p.add_argument("--full", action="store_true", help="rerun every submitted trial")
     p.set_defaults(func=cmd_verify)
 
 
@@ -52,9 +63,16 @@ def cmd_verify(args: argparse.Namespace) -> int:
     from pidm_bench.execution.verify import verify
 
     out = writable_dir(Path(args.out), "--out") if args.out else None
-    path, report = verify(Path(args.bundle), out=out)
+    path, report = verify(Path(args.bundle), out=out, rerun=None if args.full else args.rerun)
     for name, entry in report["conditions"].items():
-        detail = entry.get("first_missing") or entry.get("first_difference") or ""
+        rerun = entry.get("rerun") or {}
+        detail = (
+            entry.get("first_missing")
+            or entry.get("first_difference")
+            or rerun.get("first_difference")
+            or rerun.get("why")
+            or (f"rerun trials {rerun['trials']} ({rerun['isolation']})" if rerun else "")
+        )
         print(f"{entry['status']:<10} {name} ({entry['scored_trials']} scored trials) {detail}".rstrip())
     print(
         f"{path}: {'passed' if report['passed'] else 'not passed'} (bundle sha256 {report['bundle_sha256']})"

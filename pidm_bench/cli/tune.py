@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from pidm_bench.cli.arguments import POSITIVE_INT, add_out, add_profile
+from pidm_bench.isolation.command import in_worker, run_in_worker
 
 DEFAULT_OUT = Path("leaderboard") / "tuning"
 
@@ -27,7 +28,10 @@ def add_tune(sub: Any) -> None:
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
-    """Run the study, write its JSON, print the best in-cap configuration; 1 if none was."""
+    """Run the study in a worker process (the method's code never runs in this one), write
+    its JSON, print the best in-cap configuration; 1 if none was."""
+    if not in_worker():
+        return run_in_worker(args.argv)
     from pidm_bench.tuning.study import run_study, summary_line
 
     result = run_study(args.method, args.system, args.trials, Path(args.out), args.profile, args.seed)

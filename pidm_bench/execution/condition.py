@@ -51,9 +51,11 @@ FAILED_EARLIER = "failed_earlier"
 RETRIED = "retried"
 
 
-def pending_trials(rf: ResultsFile, spec: RunSpec, chash: str, ts: TestSet, n: int) -> tuple[list, int]:
-    """``[(trial, attempts so far)]`` of the first ``n`` trials of ``ts`` that still need a
-    run for this configuration, and how many failed trials have used up their attempts.
+def pending_trials(
+    rf: ResultsFile, spec: RunSpec, chash: str, ts: TestSet, trials: list[int]
+) -> tuple[list, int]:
+    """``[(trial, attempts so far)]`` of the ``trials`` of ``ts`` that still need a run for
+    this configuration, and how many failed trials have used up their attempts.
     A trial is done once an attempt succeeded (ok or diverged)."""
     stub = {
         "method": spec.name,
@@ -73,7 +75,7 @@ def pending_trials(rf: ResultsFile, spec: RunSpec, chash: str, ts: TestSet, n: i
         if r["status"] != FAILED:
             finished.add(key)
     todo, exhausted = [], 0
-    for i in range(n):
+    for i in trials:
         key = trial_key({**stub, "trial": i})
         if key in finished:
             continue
@@ -347,7 +349,7 @@ def run_on_host(spec: RunSpec, system: str, host: Any) -> dict[str, Any]:
 
     def plan(split: str) -> tuple[list, int]:
         ts = test_sets[split]
-        return pending_trials(files[split], spec, chash, ts, len(ts) if spec.trials is None else spec.trials)
+        return pending_trials(files[split], spec, chash, ts, spec.trials_of(len(ts)))
 
     counts: Counter = Counter()
     kind = get_protocol(spec.protocol).kind
@@ -358,10 +360,10 @@ def run_on_host(spec: RunSpec, system: str, host: Any) -> dict[str, Any]:
             f"{need} (set Capabilities({need}=True) when it handles such observations)",
             file=sys.stderr,
         )
-        counts[UNSUPPORTED] = sum(min(spec.trials or len(ts), len(ts)) for ts in test_sets.values())
+        counts[UNSUPPORTED] = sum(len(spec.trials_of(len(ts))) for ts in test_sets.values())
         return dict(counts)
     if not any(plan(split)[0] for split in spec.splits):
-        counts[SKIPPED] = sum(min(spec.trials or len(ts), len(ts)) for ts in test_sets.values())
+        counts[SKIPPED] = sum(len(spec.trials_of(len(ts))) for ts in test_sets.values())
         return dict(counts)
     fit_info: dict[str, Any] = {}
     fit_error = setup_error
@@ -376,7 +378,7 @@ def run_on_host(spec: RunSpec, system: str, host: Any) -> dict[str, Any]:
         _hold(rf, spec.progress)
         try:
             todo, exhausted = plan(split)  # again, under the lock: another run may have done some
-            wanted = len(test_sets[split]) if spec.trials is None else spec.trials
+            wanted = len(spec.trials_of(len(test_sets[split])))
             counts[SKIPPED] += wanted - len(todo) - exhausted
             counts[FAILED_EARLIER] += exhausted
             cond = ConditionRun(

@@ -44,6 +44,8 @@ class RunSpec:
     systems: list[str] = field(default_factory=lambda: list(SYSTEM_NAMES))
     splits: list[str] = field(default_factory=lambda: list(TEST_SPLITS))
     trials: int | None = None
+    # the trials to run by index (verify's rerun of a sample); None: the first ``trials``
+    trial_indices: list[int] | None = None
     profile: str = DEFAULT_PROFILE
     device: str = "cpu"
     results_dir: Path = DEFAULT_RESULTS
@@ -71,3 +73,10 @@ class RunSpec:
     @property
     def max_attempts(self) -> int:
         return 1 + max(0, self.retries)
+
+    def trials_of(self, size: int) -> list[int]:
+        """The trials this spec runs of a test set of ``size``: ``trial_indices`` (those in
+        range, in order), else the first ``trials`` (all for None)."""
+        if self.trial_indices is not None:
+            return sorted({i for i in self.trial_indices if 0 <= i < size})
+        return list(range(size if self.trials is None else min(self.trials, size)))

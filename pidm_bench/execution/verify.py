@@ -1,6 +1,8 @@
 """``pidm-bench verify`` (the maintainer's side of a submission): every score of a bundle
 recomputed from its saved reconstructions against the frozen truth, with the harness's own
-scoring (``condition.score_reconstruction``), and compared with the submitted score; a
+scoring (``condition.score_reconstruction``), and compared with the submitted score; then
+a seeded sample of each condition's trials rerun here, in the sandbox, by the method as
+installed here (``pidm_bench.execution.rerun``), and compared with what was submitted. A
 verification report per condition (reproduced, differs, failed), keyed by the bundle's
 sha256, is what ``pidm-bench merge`` needs to admit the bundle as verified.
 
@@ -22,9 +24,21 @@ import numpy as np
 from pidm_bench import __version__
 from pidm_bench.core.errors import BenchError
 from pidm_bench.core.kinds import FAILED
+from pidm_bench.core.registry import registry
 from pidm_bench.data.api import load_test_set
 from pidm_bench.data.store import TestSet
 from pidm_bench.execution.condition import score_reconstruction
+from pidm_bench.execution.rerun import (
+    DIFFERS,
+    FAILED_CHECK,
+    REPRODUCED,
+    RERUN_TRIALS,
+    RMSE_TOLERANCE,
+    STATE_TOLERANCE,
+    isolation_here,
+    rerun_condition,
+    sample,
+)
 from pidm_bench.store.record_schema import SCORED_METRICS
 from pidm_bench.store.results import results_file
 from pidm_bench.store.submission import RECONSTRUCTION, read_bundle, valid_records
@@ -33,11 +47,12 @@ REPORT_VERSION = 1
 # the scores are recomputed by the same code on the same float64 numbers (a reconstruction
 # is saved as float64, and JSON keeps a float exactly): they agree to the last bits
 RELATIVE_TOLERANCE = 1e-9
-REPRODUCED, DIFFERS, FAILED_CHECK = "reproduced", "differs", "failed"
 NOTES = (
     "every scored trial rescored from the bundle's reconstructions against the frozen truth; "
     "the submitted metrics were only compared",
-    "not done here: rerunning trials in the sandbox, installing the method's distribution, "
+    "a seeded sample of each condition's trials rerun here by the method as installed here "
+    "(rerun: trials, isolation, tolerances), compared with the submitted records and reconstructions",
+    "not done here: installing the method's distribution from the bundle (install it first), "
     "the private test set",
 )
 
@@ -131,9 +146,46 @@ def _verify_condition(ts: TestSet, records: list[dict], saved: dict[int, Any]) -
     return entry
 
 
-def verify(bundle: Path, *, out: Path | None = None) -> tuple[Path, dict[str, Any]]:
-    """Rescore every submitted trial of ``bundle`` and write its verification report (beside
-    the bundle, or in ``out``); returns the report's path and the report."""
+def _with_rerun(
+    entry: dict[str, Any], key: tuple[str, str, str], records: list[dict], saved: dict[int, Any], **run: Any
+) -> dict[str, Any]:
+    """The condition's entry with its rerun: a rescore that did not reproduce is not rerun
+    (its status stands); a rerun that does not reproduce decides the condition."""
+    name, k, sha256 = _condition_name(*key), run.pop("k"), run.pop("sha256")
+    if entry["status"] != REPRODUCED or k == 0:
+        return entry
+    # the method the records say ran (a submission may carry its own label, e.g. a variant)
+    bases = sorted({str(r.get("base_method") or r["method"]) for r in records})
+    if len(bases) != 1:
+        rerun = {"status": FAILED_CHECK, "why": f"the records name several methods: {', '.join(bases)}"}
+    elif bases[0] not in registry():
+        rerun = {
+            "status": FAILED_CHECK,
+            "why": f"{bases[0]} is not installed here: install the distribution it comes from "
+            "(pip install) and verify again",
+        }
+    else:
+        chosen = sample([r["trial"] for r in records], k, sha256, name)
+        system, split, protocol = key
+        rerun = rerun_condition(
+            method=bases[0],
+            system=system,
+            split=split,
+            protocol=protocol,
+            records=records,
+            saved=saved,
+            chosen=chosen,
+            **run,
+        )
+    return {**entry, "status": rerun["status"], "rerun": rerun}
+
+
+def verify(
+    bundle: Path, *, out: Path | None = None, rerun: int | None = RERUN_TRIALS
+) -> tuple[Path, dict[str, Any]]:
+    """Rescore every submitted trial of ``bundle``, rerun ``rerun`` of each condition's trials
+    (None: all of them; 0: none), and write its verification report (beside the bundle, or
+    in ``out``); returns the report's path and the report."""
     bundle = Path(bundle)
     read = read_bundle(bundle)
     records, problems = valid_records(read.header, read.records)
@@ -147,8 +199,18 @@ def verify(bundle: Path, *, out: Path | None = None) -> tuple[Path, dict[str, An
     by_condition: dict[tuple, list[dict]] = defaultdict(list)
     for r in records:
         by_condition[(r["system"], r["split"], r["protocol"])].append(r)
+    isolation = isolation_here()
+    settings = {"label": read.header["method"], "profile": read.header["profile"], "isolation": isolation}
     conditions = {
-        _condition_name(*key): _verify_condition(load_test_set(*key), items, saved[key])
+        _condition_name(*key): _with_rerun(
+            _verify_condition(load_test_set(*key), items, saved[key]),
+            key,
+            items,
+            saved[key],
+            k=rerun,
+            sha256=read.sha256,
+            **settings,
+        )
         for key, items in sorted(by_condition.items())
     }
     report = {
@@ -160,6 +222,13 @@ def verify(bundle: Path, *, out: Path | None = None) -> tuple[Path, dict[str, An
         "suite_version": __version__,
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "tolerance": {"relative": RELATIVE_TOLERANCE, "metrics": list(SCORED_METRICS), "status": "equal"},
+        "rerun": {
+            "trials_per_condition": "all" if rerun is None else rerun,
+            "isolation": isolation,
+            "rmse_relative": RMSE_TOLERANCE,
+            "states_rms_over_rmse": STATE_TOLERANCE,
+            "config_hash": "equal",
+        },
         "passed": bool(conditions) and all(c["status"] == REPRODUCED for c in conditions.values()),
         "conditions": conditions,
         "notes": list(NOTES),

@@ -21,18 +21,24 @@ from pidm_bench.data.protocols import GRID_TRIALS, GRIDS, get_protocol
 from pidm_bench.render.formats import MISSING, Section, mean_std, write_document
 from pidm_bench.science.statistics import ALPHA, wilcoxon_paired
 from pidm_bench.store.results import SCORE, latest, load_records, records_frame
-from pidm_bench.systems import SYSTEM_NAMES, get_system
+from pidm_bench.systems import ALL_SYSTEM_NAMES, SYSTEM_NAMES, get_system
 
 FRACTIONS = (0.02, 0.05, 0.10, 0.20)
 NOISES = (0.01, 0.05, 0.10, 0.20)
 
 
-def grid_frame(results_dir: Path, profile: str) -> pd.DataFrame:
-    """One row per method, system, protocol and trial of the grid (ID, the first GRID_TRIALS)."""
+def grid_frame(results_dir: Path, profile: str, systems: tuple[str, ...] = SYSTEM_NAMES) -> pd.DataFrame:
+    """One row per method, system (of ``systems``), protocol and trial of the grid (ID, the
+    first GRID_TRIALS)."""
     frame = latest(records_frame(load_records(results_dir, profile, protocol=None)))
     if frame.empty:
         return frame
-    frame = frame[(frame.split == "id") & (frame.trial < GRID_TRIALS) & frame.protocol.isin(GRIDS["all"])]
+    frame = frame[
+        (frame.split == "id")
+        & (frame.trial < GRID_TRIALS)
+        & frame.protocol.isin(GRIDS["all"])
+        & frame.system.isin(systems)
+    ]
     return frame.reset_index(drop=True)
 
 
@@ -41,6 +47,11 @@ def _cell(g: pd.DataFrame, column: str = SCORE) -> str:
         return MISSING
     values = g[column].to_numpy(dtype=float)
     return mean_std(float(np.nanmean(values)), float(np.nanstd(values, ddof=1)), 3)
+
+
+def _systems(frame: pd.DataFrame) -> list[str]:
+    """The systems of ``frame``, in the suites' order."""
+    return [s for s in ALL_SYSTEM_NAMES if s in set(frame.system)]
 
 
 def protocol_section(frame: pd.DataFrame, protocol: str) -> Section:
@@ -52,7 +63,7 @@ def protocol_section(frame: pd.DataFrame, protocol: str) -> Section:
             get_system(system).title,
             *[_cell(here[(here.method == m) & (here.system == system)]) for m in methods],
         ]
-        for system in SYSTEM_NAMES
+        for system in _systems(frame)
     ]
     return Section(
         protocol,
@@ -106,7 +117,7 @@ def _significance(p: float) -> str:
 def winners_section(frame: pd.DataFrame, table: pd.DataFrame) -> Section:
     rows = []
     for protocol in GRIDS["all"]:
-        for system in SYSTEM_NAMES:
+        for system in _systems(frame):
             hit = table[(table.system == system) & (table.protocol == protocol)] if not table.empty else table
             if hit.empty:
                 continue
@@ -188,7 +199,8 @@ def wins_section(table: pd.DataFrame, column: str = "best_without_truth") -> Sec
         rows,
         [
             f"A win: the lowest mean RMSE among {among} on one system under one protocol (each observed "
-            "fraction has 4 noise levels x 5 systems; a method that skips a protocol is not counted "
+            f"fraction has 4 noise levels x {len(set(table.system)) if not table.empty else 0} systems; a "
+            "method that skips a protocol is not counted "
             "there); whether a win is significant is in the 'which method wins where' table."
         ],
     )
@@ -198,7 +210,7 @@ def partial_section(frame: pd.DataFrame) -> Section:
     protocol = GRIDS["partial"][0]
     here = frame[frame.protocol == protocol]
     rows = []
-    for system in SYSTEM_NAMES:
+    for system in _systems(frame):
         for method in sorted(here[here.system == system].method.unique()):
             g = here[(here.system == system) & (here.method == method)]
             rows.append(
@@ -235,14 +247,15 @@ def grid_figure(frame: pd.DataFrame, path: Path) -> Path | None:
     )
     methods = sorted(sparse.method.unique())
     colors = method_colors(methods)
+    systems = _systems(sparse)
     fig, axes = plt.subplots(
-        len(SYSTEM_NAMES),
+        len(systems),
         len(NOISES),
-        figsize=(2.6 * len(NOISES), 2.1 * len(SYSTEM_NAMES)),
+        figsize=(2.6 * len(NOISES), 2.1 * len(systems)),
         squeeze=False,
         layout="constrained",
     )
-    for i, system in enumerate(SYSTEM_NAMES):
+    for i, system in enumerate(systems):
         for j, noise in enumerate(NOISES):
             ax = axes[i, j]
             panel = sparse[(sparse.system == system) & np.isclose(sparse.noise, noise)]
@@ -268,7 +281,7 @@ def grid_figure(frame: pd.DataFrame, path: Path) -> Path | None:
                 ax.set_title(f"noise {noise:g}")
             if j == 0:
                 ax.set_ylabel(f"{get_system(system).title}\nRMSE (physical units)")
-            if i == len(SYSTEM_NAMES) - 1:
+            if i == len(systems) - 1:
                 ax.set_xlabel("observed steps (%)")
     lines = {}
     for ax in axes.flat:
@@ -279,18 +292,31 @@ def grid_figure(frame: pd.DataFrame, path: Path) -> Path | None:
     return _save(fig, path)
 
 
-def write_grid(results_dir: Path, profile: str, out_dir: Path) -> list[Path]:
-    """``grid.{md,tex,html}`` and ``figures/grid_rmse.svg`` under ``out_dir``."""
-    frame = grid_frame(results_dir, profile)
+PREMISE_GRID = "grid_premise"
+
+
+def write_grid(
+    results_dir: Path,
+    profile: str,
+    out_dir: Path,
+    *,
+    systems: tuple[str, ...] = SYSTEM_NAMES,
+    stem: str = "grid",
+    title: str = "The observation grid",
+) -> list[Path]:
+    """``<stem>.{md,tex,html}`` and ``figures/<stem>_rmse.svg`` under ``out_dir``, of the
+    grid's records on ``systems`` (the paper's five; the premise suite's is
+    :data:`PREMISE_GRID`)."""
+    frame = grid_frame(results_dir, profile, systems)
     if frame.empty:
         return write_document(
             out_dir,
-            "grid",
-            "The observation grid",
+            stem,
+            title,
             [],
             ["No sweep results yet: run 'pidm-bench sweep --method M --grid all'."],
         )
-    figure = grid_figure(frame, out_dir / "figures" / "grid_rmse.svg")
+    figure = grid_figure(frame, out_dir / "figures" / f"{stem}_rmse.svg")
     table = winners(frame)
     winning = winners_section(frame, table)
     if figure is not None:
@@ -302,6 +328,6 @@ def write_grid(results_dir: Path, profile: str, out_dir: Path) -> list[Path]:
         "fraction, a panel per system (rows) and noise level (columns), one line per method."
     ]
     return [
-        *write_document(out_dir, "grid", "The observation grid", sections, notes),
+        *write_document(out_dir, stem, title, sections, notes),
         *([figure] if figure else []),
     ]

@@ -247,7 +247,8 @@ def leaderboard_notes(
         "Isolation: where each method's workers ran (sandbox: bubblewrap, no network, no held-out "
         "files, an allow-list of what it may read; process: a worker process without capabilities; "
         "in-process: trusted code only). Only the harness's own sandboxed runs, and submissions it "
-        f"verified, are believed; a merged submission it did not verify carries {SELF_REPORTED_MARK.strip()}.",
+        "verified, are believed; a merged submission it did not verify carries "
+        f"{SELF_REPORTED_MARK.strip()}.",
         f"{len(records)} trial records read from {Path(results_dir) / profile}.",
         *records.notes(),
         *dirty_note(records, require_clean),

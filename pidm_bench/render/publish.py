@@ -10,7 +10,7 @@ import pandas as pd
 
 from pidm_bench.render.aggregate import condition_stats
 from pidm_bench.render.formats import write_table
-from pidm_bench.render.grid import write_grid
+from pidm_bench.render.grid import PREMISE_GRID, write_grid
 from pidm_bench.render.leaderboard import (
     CONDITIONS,
     PREMISE_CONDITIONS,
@@ -102,6 +102,11 @@ def write_leaderboard(
     )
     paths += write_probabilistic_tables(paper, out_dir)  # the CRPS view beside the RMSE one
     paths += write_grid(results_dir, profile, out_dir)  # before the site, whose index links it
+    if premise:  # the premise suite's grid, where its records are
+        title = "The observation grid where the paper's premises hold"
+        paths += write_grid(
+            results_dir, profile, out_dir, systems=PREMISE_SYSTEM_NAMES, stem=PREMISE_GRID, title=title
+        )
     return paths + write_site(
         results_dir, profile, out_dir, reference, records=records, stats=stats, notes=notes
     )

@@ -82,7 +82,7 @@ def _frozen() -> dict[str, str]:
     }
 
 
-def _saved_reconstructions(path: Path, records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+def saved_reconstructions(path: Path, records: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """The reconstruction lines of the scored trials of the condition file ``path``: the
     states (steps x channels, in the system's channel order) and parameter estimates a run
     with ``--save-reconstructions`` saved beside it."""
@@ -123,7 +123,7 @@ def bundle(results_dir: Path, profile: str, method: str, out: Path) -> tuple[Pat
         if scan.problems:
             raise BenchError(f"{scan.problems[0]}; fix or remove that line before bundling")
         records += scan.records
-        reconstructions += _saved_reconstructions(path, scan.records)
+        reconstructions += saved_reconstructions(path, scan.records)
     if not records:
         raise BenchError(
             f"no records of {method} under {folder}; run 'pidm-bench run --method {method}' first"

@@ -18,6 +18,7 @@ import pandas as pd
 
 import pidm_bench.render.site.figures as figures
 from pidm_bench.render.formats import MISSING, PAPER_METHOD, HtmlTable, fmt, write_table
+from pidm_bench.render.grid import PREMISE_GRID
 from pidm_bench.render.leaderboard import (
     CONDITIONS,
     OVERALL_RANK,
@@ -273,8 +274,10 @@ def write_premise_page(inputs: SiteInputs, every: pd.DataFrame) -> list[Path]:
         for system in inputs.systems
         for split in inputs.splits(system)
     ]
+    grid = [Link(f"{PREMISE_GRID}.html", "the observation grid on these systems")]
+    grid = grid if (inputs.out_dir / f"{PREMISE_GRID}.html").is_file() else []
     sections = [
-        Section("summary", "Summary", [Table(premise_table(inputs, every)), Links(systems)]),
+        Section("summary", "Summary", [Table(premise_table(inputs, every)), Links([*systems, *grid])]),
         *by_condition,
         Section("notes", "Notes", [Notes(inputs.notes)]),
         Section("files", "The same tables as Markdown and LaTeX", [_downloads("leaderboard_premise")]),
