@@ -10,6 +10,8 @@ import functools
 import gzip
 import json
 import shutil
+import subprocess
+import sys
 import tracemalloc
 from pathlib import Path
 
@@ -25,6 +27,8 @@ from pidm_bench.render.aggregate import condition_stats
 from pidm_bench.render.leaderboard import condition_rows, leaderboard_notes, summary_rows
 from pidm_bench.store import submission
 from pidm_bench.store.results import load_records
+
+REPO = Path(__file__).resolve().parents[1]
 
 # one worker runs this module: its costly fixtures are built once (pytest-xdist loadgroup)
 pytestmark = pytest.mark.xdist_group("submission")
@@ -306,7 +310,8 @@ def test_an_honest_bundle_verifies_and_merges_as_verified(verified_bundle, tmp_p
     assert all(r["status"] == "reproduced" and len(r["trials"]) == RERUN_TRIALS for r in reruns)
     assert {r["isolation"] for r in reruns} == {isolation_here()} == {report["rerun"]["isolation"]}
     assert len({tuple(r["trials"]) for r in reruns}) > 1  # each condition draws its own sample
-    assert any("not done here: installing the method's distribution" in n for n in report["notes"])
+    assert any("not done here: the private test set" in n for n in report["notes"])
+    assert report["installed"] == {"from": "the method as installed here (the bundle carries no wheel)"}
     assert _merge(bundle, tmp_path / "found") == 0  # the report beside the bundle
     assert _merge(bundle, tmp_path / "named", "--report", str(report_file)) == 0
     for target in (tmp_path / "found", tmp_path / "named"):
@@ -421,3 +426,55 @@ def test_a_bundle_without_reconstructions_fails_verification_but_merges_self_rep
     assert {r["provenance"]["verification"] for r in load_records(tmp_path / "board", "smoke")} == {
         "self-reported"
     }
+
+
+def test_a_plugins_bundle_carries_its_wheel_and_verify_installs_it_to_rerun(plugins, tmp_path, monkeypatch):
+    """The example plugin's wheel rides in its bundle; verify, where the plugin is not
+    installed, installs that wheel, reruns the sample with it, and leaves nothing behind."""
+    import pidm_bench
+    from pidm_bench.core.registry import registry
+
+    wheels = tmp_path / "wheels"
+    pip = [
+        sys.executable,
+        "-m",
+        "pip",
+        "wheel",
+        "--quiet",
+        "--no-deps",
+        "--no-build-isolation",
+        "-w",
+        str(wheels),
+    ]
+    subprocess.run([*pip, str(REPO / "examples" / "plugin")], check=True)
+    [wheel] = wheels.glob("*.whl")
+    results = tmp_path / "results"
+    common = {"systems": ["lorenz63"], "splits": ["id"], "trials": 4, "profile": "smoke", "progress": False}
+    pidm_bench.evaluate("hold-last", results_dir=results, save_reconstructions=True, **common)
+    bundle = tmp_path / "hold-last.pidm-bundle.jsonl.gz"
+    argv = ["bundle", "--method", "hold-last", "--profile", "smoke", "--results", str(results)]
+    assert main([*argv, "--out", str(bundle), "--distribution", str(wheel)]) == 0
+    # the maintainer's machine: the plugin is not installed
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if p != str(plugins)])
+    monkeypatch.setenv("PYTHONPATH", "")
+    registry.cache_clear()
+    assert "hold-last" not in registry()
+    assert main(["verify", str(bundle), "--rerun", "2"]) == 0
+    report = json.loads(report_path(bundle).read_text())
+    assert (
+        report["installed"]["from"] == "the bundle's wheel" and report["installed"]["filename"] == wheel.name
+    )
+    [entry] = report["conditions"].values()
+    assert entry["status"] == "reproduced" and entry["rerun"]["status"] == "reproduced"
+    assert len(entry["rerun"]["trials"]) == 2
+    assert "hold-last" not in registry()  # the installation is undone
+
+
+def test_a_wheel_that_does_not_match_its_hash_is_refused(genuine_bundle, tmp_path, capsys):
+    header, records = _lines(genuine_bundle[0])
+    line = {"distribution": {"filename": "x-1.0-py3-none-any.whl", "sha256": "0" * 64, "base64": "AAAA"}}
+    forged = _write(tmp_path / "wheel.gz", header, records, [*_saved(genuine_bundle[0]), line])
+    capsys.readouterr()
+    assert main(["verify", str(forged)]) == 2
+    err = capsys.readouterr().err
+    assert "does not match its stated sha256" in err and err.count("\n") == 1

@@ -21,6 +21,13 @@ def add_bundle(sub: Any) -> None:
     add_results(p)
     add_profile(p)
     add_out(p, default=None, help="bundle file (default METHOD-PROFILE.pidm-bundle.jsonl.gz)")
+    p.add_argument(
+        "--distribution",
+        default=None,
+        metavar="WHEEL",
+        help="the wheel of the method's package (pip wheel --no-deps PLUGIN): verify installs it to "
+        "rerun trials",
+    )
     p.set_defaults(func=cmd_bundle)
 
 
@@ -28,8 +35,12 @@ def cmd_bundle(args: argparse.Namespace) -> int:
     from pidm_bench.store.submission import bundle
 
     out = Path(args.out or f"{args.method}-{args.profile}.pidm-bundle.jsonl.gz")
-    path, n, saved = bundle(results_in(args), args.profile, args.method, out)
-    print(f"{path}: {n} records of {args.method} ({args.profile}), {saved} saved reconstructions")
+    wheel = Path(args.distribution) if args.distribution else None
+    path, n, saved = bundle(results_in(args), args.profile, args.method, out, distribution=wheel)
+    carried = (
+        f", its wheel {wheel.name}" if wheel else ", no wheel (verify reruns the method as installed there)"
+    )
+    print(f"{path}: {n} records of {args.method} ({args.profile}), {saved} saved reconstructions{carried}")
     if not saved:
         print(
             "without reconstructions it cannot be verified, only merged self-reported; rerun with "
@@ -105,7 +116,7 @@ def cmd_merge(args: argparse.Namespace) -> int:
 
     target = writable_dir(Path(args.results), "--results")
     if args.dry_run:
-        header, raw, _, sha256 = read_bundle(Path(args.bundle))
+        header, raw, _, sha256, _ = read_bundle(Path(args.bundle))
         _, problems = bundle_problems(header, raw, target, sha256)
         for line in problems:
             print(f"FAIL {line}")

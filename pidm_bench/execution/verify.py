@@ -12,6 +12,7 @@ ones, within ``RELATIVE_TOLERANCE`` on ``SCORED_METRICS`` and the trial's status
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import time
@@ -28,6 +29,7 @@ from pidm_bench.core.registry import registry
 from pidm_bench.data.api import load_test_set
 from pidm_bench.data.store import TestSet
 from pidm_bench.execution.condition import score_reconstruction
+from pidm_bench.execution.install import canonical, installed
 from pidm_bench.execution.rerun import (
     DIFFERS,
     FAILED_CHECK,
@@ -52,8 +54,8 @@ NOTES = (
     "the submitted metrics were only compared",
     "a seeded sample of each condition's trials rerun here by the method as installed here "
     "(rerun: trials, isolation, tolerances), compared with the submitted records and reconstructions",
-    "not done here: installing the method's distribution from the bundle (install it first), "
-    "the private test set",
+    "the method is the bundle's wheel where it carries one, installed for the rerun (installed)",
+    "not done here: the private test set",
 )
 
 
@@ -151,7 +153,7 @@ def _with_rerun(
 ) -> dict[str, Any]:
     """The condition's entry with its rerun: a rescore that did not reproduce is not rerun
     (its status stands); a rerun that does not reproduce decides the condition."""
-    name, k, sha256 = _condition_name(*key), run.pop("k"), run.pop("sha256")
+    name, k, sha256, shipped = _condition_name(*key), run.pop("k"), run.pop("sha256"), run.pop("shipped")
     if entry["status"] != REPRODUCED or k == 0:
         return entry
     # the method the records say ran (a submission may carry its own label, e.g. a variant)
@@ -161,8 +163,14 @@ def _with_rerun(
     elif bases[0] not in registry():
         rerun = {
             "status": FAILED_CHECK,
-            "why": f"{bases[0]} is not installed here: install the distribution it comes from "
-            "(pip install) and verify again",
+            "why": f"{bases[0]} is not installed here: bundle its wheel (pidm-bench bundle --distribution), "
+            "or install the distribution it comes from, and verify again",
+        }
+    elif shipped is not None and canonical(registry()[bases[0]].distribution) != shipped:
+        rerun = {
+            "status": FAILED_CHECK,
+            "why": f"{bases[0]} is registered by {registry()[bases[0]].distribution}, not by the bundle's "
+            f"wheel ({shipped})",
         }
     else:
         chosen = sample([r["trial"] for r in records], k, sha256, name)
@@ -178,6 +186,29 @@ def _with_rerun(
             **run,
         )
     return {**entry, "status": rerun["status"], "rerun": rerun}
+
+
+def _conditions(
+    by_condition: dict[tuple, list[dict]],
+    saved: dict[tuple, dict[int, Any]],
+    settings: dict[str, Any],
+    *,
+    rerun: int | None,
+    sha256: str,
+) -> dict[str, dict[str, Any]]:
+    """Every condition's entry: its rescore, then its rerun."""
+    return {
+        _condition_name(*key): _with_rerun(
+            _verify_condition(load_test_set(*key), items, saved[key]),
+            key,
+            items,
+            saved[key],
+            k=rerun,
+            sha256=sha256,
+            **settings,
+        )
+        for key, items in sorted(by_condition.items())
+    }
 
 
 def verify(
@@ -200,19 +231,19 @@ def verify(
     for r in records:
         by_condition[(r["system"], r["split"], r["protocol"])].append(r)
     isolation = isolation_here()
-    settings = {"label": read.header["method"], "profile": read.header["profile"], "isolation": isolation}
-    conditions = {
-        _condition_name(*key): _with_rerun(
-            _verify_condition(load_test_set(*key), items, saved[key]),
-            key,
-            items,
-            saved[key],
-            k=rerun,
-            sha256=read.sha256,
-            **settings,
-        )
-        for key, items in sorted(by_condition.items())
-    }
+    with installed(read.distribution) if read.distribution else contextlib.nullcontext() as shipped:
+        settings = {
+            "label": read.header["method"],
+            "profile": read.header["profile"],
+            "isolation": isolation,
+            "shipped": shipped,
+        }
+        conditions = _conditions(by_condition, saved, settings, rerun=rerun, sha256=read.sha256)
+    installation = (
+        {"from": "the bundle's wheel", **{k: read.distribution.get(k) for k in ("filename", "sha256")}}
+        if read.distribution
+        else {"from": "the method as installed here (the bundle carries no wheel)"}
+    )
     report = {
         "report_version": REPORT_VERSION,
         "bundle": bundle.name,
@@ -229,6 +260,7 @@ def verify(
             "states_rms_over_rmse": STATE_TOLERANCE,
             "config_hash": "equal",
         },
+        "installed": installation,
         "passed": bool(conditions) and all(c["status"] == REPRODUCED for c in conditions.values()),
         "conditions": conditions,
         "notes": list(NOTES),

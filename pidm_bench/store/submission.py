@@ -26,7 +26,9 @@ twice.
 
 from __future__ import annotations
 
+import base64
 import gzip
+import hashlib
 import json
 import math
 import time
@@ -62,16 +64,45 @@ NAME_FIELDS = ("method", "base_method", "profile", "protocol", "system", "split"
 SIGNED_METRICS = ("mle_truth", "mle_reconstruction", "param_estimates")
 # the key of a bundle line that holds one trial's saved reconstruction, not a record
 RECONSTRUCTION = "reconstruction"
+DISTRIBUTION = "distribution"
+# a wheel rides in one bundle line: its base64 (4/3 of it) stays under MAX_LINE_BYTES
+MAX_DISTRIBUTION_BYTES = 700_000
 
 
 class Bundle(NamedTuple):
     """A bundle as read: its header, raw records and reconstruction lines (neither validated
-    yet) and the sha256 of the file."""
+    yet), the sha256 of the file, and the method's distribution line where it carries one."""
 
     header: dict[str, Any]
     records: list[Any]
     reconstructions: list[Any]
     sha256: str
+    distribution: dict[str, Any] | None = None
+
+
+def distribution_line(path: Path) -> dict[str, Any]:
+    """The bundle line carrying the wheel at ``path`` (its file name, sha256 and bytes in
+    base64), or a one-line error: only a wheel, whose installation runs none of its code, and
+    one small enough for a bundle line."""
+    path = Path(path)
+    if path.suffix != ".whl" or not path.is_file():
+        raise BenchError(
+            f"--distribution {path} is not a wheel file; build one with 'pip wheel --no-deps PLUGIN_FOLDER' "
+            "(an sdist would run its setup code when installed)"
+        )
+    data = path.read_bytes()
+    if len(data) > MAX_DISTRIBUTION_BYTES:
+        raise BenchError(
+            f"--distribution {path} is {len(data)} bytes, above the cap of {MAX_DISTRIBUTION_BYTES}; ship "
+            "large model files with the method's fit, not inside its wheel"
+        )
+    return {
+        DISTRIBUTION: {
+            "filename": path.name,
+            "sha256": hashlib.sha256(data).hexdigest(),
+            "base64": base64.b64encode(data).decode("ascii"),
+        }
+    }
 
 
 def _frozen() -> dict[str, str]:
@@ -111,10 +142,14 @@ def saved_reconstructions(path: Path, records: list[dict[str, Any]]) -> list[dic
     return out
 
 
-def bundle(results_dir: Path, profile: str, method: str, out: Path) -> tuple[Path, int, int]:
-    """Write ``method``'s records under ``results_dir/profile``, and the reconstructions saved
-    beside them, to the bundle ``out``; returns the path and the numbers of records and of
+def bundle(
+    results_dir: Path, profile: str, method: str, out: Path, distribution: Path | None = None
+) -> tuple[Path, int, int]:
+    """Write ``method``'s records under ``results_dir/profile``, the reconstructions saved
+    beside them and the wheel ``distribution`` of its package (what ``verify`` installs to
+    rerun it) to the bundle ``out``; returns the path and the numbers of records and of
     reconstructions."""
+    shipped = [] if distribution is None else [distribution_line(distribution)]
     folder = Path(results_dir) / profile / method
     records: list[dict[str, Any]] = []
     reconstructions: list[dict[str, Any]] = []
@@ -137,10 +172,13 @@ def bundle(results_dir: Path, profile: str, method: str, out: Path) -> tuple[Pat
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "records": len(records),
         "reconstructions": len(reconstructions),
+        "distribution": {k: v for k, v in shipped[0][DISTRIBUTION].items() if k != "base64"}
+        if shipped
+        else None,
     }
     out.parent.mkdir(parents=True, exist_ok=True)
     with gzip.open(out, "wt", encoding="utf-8") as f:
-        for item in (header, *records, *reconstructions):
+        for item in (header, *records, *reconstructions, *shipped):
             f.write(json.dumps(item, default=json_default, allow_nan=True) + "\n")
     return out, len(records), len(reconstructions)
 
@@ -188,9 +226,19 @@ def read_bundle(path: Path) -> Bundle:
     if not lines or not isinstance(lines[0], dict) or lines[0].get("bundle_version") != BUNDLE_VERSION:
         raise BenchError(f"{path} has no bundle header of version {BUNDLE_VERSION}")
     body = lines[1:]
-    saved = [item for item in body if isinstance(item, dict) and set(item) == {RECONSTRUCTION}]
-    records = [item for item in body if not (isinstance(item, dict) and set(item) == {RECONSTRUCTION})]
-    return Bundle(lines[0], records, saved, sha256_file(path))
+
+    def of(kind: str) -> list[Any]:
+        return [item for item in body if isinstance(item, dict) and set(item) == {kind}]
+
+    saved, shipped = of(RECONSTRUCTION), of(DISTRIBUTION)
+    records = [
+        item
+        for item in body
+        if not (isinstance(item, dict) and set(item) in ({RECONSTRUCTION}, {DISTRIBUTION}))
+    ]
+    if len(shipped) > 1:
+        raise BenchError(f"{path} carries {len(shipped)} distributions; a bundle carries one method's wheel")
+    return Bundle(lines[0], records, saved, sha256_file(path), shipped[0][DISTRIBUTION] if shipped else None)
 
 
 def name_problem(value: Any) -> str | None:
@@ -376,7 +424,7 @@ def merge(
     hash a passing verification report names, to be this bundle's (read here, so a bundle
     swapped after its report was checked is refused). Nothing is written unless the whole
     bundle is valid."""
-    header, raw, _, sha256 = read_bundle(path)
+    header, raw, _, sha256, _ = read_bundle(path)
     if verification == VERIFIED and verified_sha256 != sha256:
         raise BenchError(
             f"{path} is refused: its sha256 {sha256} is not the verified bundle's {verified_sha256}; "
