@@ -206,3 +206,41 @@ def test_run_on_a_folder_without_a_manifest_is_one_line(tmp_path, capsys, monkey
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "datasets private --key" in err
+
+
+def test_verify_runs_the_method_on_the_private_set_beside_the_public_score(private_set, tmp_path, capsys):
+    import pidm_bench
+    from pidm_bench.execution.verify import report_path
+
+    results = tmp_path / "results"
+    common = {"systems": [SYSTEM], "splits": ["id"], "trials": 5, "profile": "smoke", "progress": False}
+    pidm_bench.evaluate(
+        "linear-interp", results_dir=results, label="li-entry", save_reconstructions=True, **common
+    )
+    bundle = tmp_path / "li.pidm-bundle.jsonl.gz"
+    argv = [
+        "bundle",
+        "--method",
+        "li-entry",
+        "--profile",
+        "smoke",
+        "--results",
+        str(results),
+        "--out",
+        str(bundle),
+    ]
+    assert main(argv) == 0
+    assert main(["verify", str(bundle), "--rerun", "1", "--private", str(private_set / "set")]) == 0
+    report = json.loads(report_path(bundle).read_text())
+    held = report["conditions"][f"{SYSTEM}-id"]["private"]
+    assert held["n"] == 30 and held["failed"] == 0
+    assert held["public_mean"] == pytest.approx(
+        np.mean([r["metrics"]["rmse_paper"] for r in load_records(results, "smoke")]), rel=1e-12
+    )
+    assert held["ratio"] == pytest.approx(held["private_mean"] / held["public_mean"], rel=1e-12)
+    assert held["ci"][0] < held["ratio"] < held["ci"][1]
+    assert "private: mean" in capsys.readouterr().out
+    capsys.readouterr()
+    assert main(["verify", str(bundle), "--private", str(tmp_path)]) == 2  # not a private set: one line
+    err = capsys.readouterr().err
+    assert "is not a private test set" in err and err.count("\n") == 1

@@ -67,14 +67,37 @@ def add_verify(sub: Any) -> None:
         "0: none)",
     )
     p.add_argument("--full", action="store_true", help="rerun every submitted trial")
+    p.add_argument(
+        "--private",
+        default=None,
+        metavar="DIR",
+        help="a private test set (pidm-bench datasets private): run the method on it and report the "
+        "ratio private/public",
+    )
     p.set_defaults(func=cmd_verify)
+
+
+def _private_set(folder: str) -> Path:
+    """``--private DIR`` checked: a private test set's folder, or a one-line error."""
+    from pidm_bench.data.private import private_fingerprint
+
+    path = Path(folder).resolve()
+    if private_fingerprint(path) is None:
+        raise BenchError(
+            f"--private {folder} is not a private test set; build one with "
+            f"'pidm-bench datasets private --key KEYFILE --out {folder}'"
+        )
+    return path
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
     from pidm_bench.execution.verify import verify
 
     out = writable_dir(Path(args.out), "--out") if args.out else None
-    path, report = verify(Path(args.bundle), out=out, rerun=None if args.full else args.rerun)
+    private = _private_set(args.private) if args.private else None
+    path, report = verify(
+        Path(args.bundle), out=out, rerun=None if args.full else args.rerun, private=private
+    )
     for name, entry in report["conditions"].items():
         rerun = entry.get("rerun") or {}
         detail = (
@@ -85,6 +108,12 @@ def cmd_verify(args: argparse.Namespace) -> int:
             or (f"rerun trials {rerun['trials']} ({rerun['isolation']})" if rerun else "")
         )
         print(f"{entry['status']:<10} {name} ({entry['scored_trials']} scored trials) {detail}".rstrip())
+        if (held := entry.get("private")) and held["n"]:
+            print(
+                f"{'':<10} private: mean {held['private_mean']:.4g} on {held['n']} trials, public "
+                f"{held['public_mean']:.4g}, ratio {held['ratio']:.3f} "
+                f"[{held['ci'][0]:.3f}, {held['ci'][1]:.3f}]"
+            )
     print(
         f"{path}: {'passed' if report['passed'] else 'not passed'} (bundle sha256 {report['bundle_sha256']})"
     )

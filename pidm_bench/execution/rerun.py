@@ -15,6 +15,8 @@ method is not this one."""
 
 from __future__ import annotations
 
+import contextlib
+import os
 import tempfile
 import zlib
 from dataclasses import replace
@@ -24,10 +26,14 @@ from typing import Any
 import numpy as np
 
 from pidm_bench.core.kinds import FAILED, PROCESS, SANDBOX
+from pidm_bench.data.manifest import load_manifest
+from pidm_bench.data.paths import DATASETS_ENV
+from pidm_bench.data.private import private_results_dir
 from pidm_bench.execution.api import run_spec
 from pidm_bench.execution.runner import run
 from pidm_bench.isolation import sandbox
-from pidm_bench.store.results import load_records, results_file
+from pidm_bench.science.statistics import ratio_of_means
+from pidm_bench.store.results import SCORE, latest, load_records, records_frame, results_file
 from pidm_bench.store.submission import RECONSTRUCTION, saved_reconstructions
 
 RERUN_TRIALS = 3  # per condition, by default
@@ -135,3 +141,65 @@ def rerun_condition(
     if errors and entry["status"] != REPRODUCED:
         entry["rerun_error"] = errors[0][:300]
     return entry
+
+
+@contextlib.contextmanager
+def _datasets(folder: Path):
+    """``folder`` as the datasets every spec and worker reads, for the duration."""
+    before = os.environ.get(DATASETS_ENV)
+    os.environ[DATASETS_ENV] = str(folder)
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(DATASETS_ENV, None)
+        else:
+            os.environ[DATASETS_ENV] = before
+
+
+def private_condition(
+    *,
+    method: str,
+    label: str,
+    profile: str,
+    system: str,
+    split: str,
+    records: list[dict],
+    datasets: Path,
+    isolation: str,
+) -> dict[str, Any]:
+    """Run the method on the private test set in ``datasets`` (every trial of the condition)
+    and set its mean RMSE beside the submitted public one: the ratio private/public with its
+    95% CI (different trials: a ratio of means, each resampled on its own). A method tuned
+    to the public trials falls back here; the ratio informs the report, it passes nothing."""
+    if system not in load_manifest(datasets, check=False).get("systems", {}):
+        return {"n": 0, "why": f"the private test set has no {system}"}
+    with tempfile.TemporaryDirectory(prefix="pidm-bench-private-") as work, _datasets(datasets):
+        folder = Path(work)
+        spec = run_spec(
+            method,
+            [system],
+            [split],
+            profile=profile,
+            results_dir=folder,
+            isolation=isolation,
+            progress=False,
+            retries=0,
+            label=label,
+        )
+        run(spec, workers=1)
+        private = latest(
+            records_frame(load_records(private_results_dir(folder, datasets), profile, datasets=datasets))
+        )
+    public = latest(records_frame(records))
+    a = private[SCORE].to_numpy(dtype=float) if not private.empty else np.array([])
+    b = public[SCORE].to_numpy(dtype=float)
+    ratio, low, high = ratio_of_means(a, b)
+    return {
+        "n": int(len(a)),
+        "failed": int((private["status"] == FAILED).sum()) if not private.empty else 0,
+        "private_mean": float(np.mean(a)) if len(a) else float("nan"),
+        "public_mean": float(np.mean(b)),
+        "ratio": ratio,
+        "ci": [low, high],
+    }

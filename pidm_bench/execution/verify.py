@@ -27,6 +27,7 @@ from pidm_bench.core.errors import BenchError
 from pidm_bench.core.kinds import FAILED
 from pidm_bench.core.registry import registry
 from pidm_bench.data.api import load_test_set
+from pidm_bench.data.protocols import DEFAULT_PROTOCOL
 from pidm_bench.data.store import TestSet
 from pidm_bench.execution.condition import score_reconstruction
 from pidm_bench.execution.install import canonical, installed
@@ -38,6 +39,7 @@ from pidm_bench.execution.rerun import (
     RMSE_TOLERANCE,
     STATE_TOLERANCE,
     isolation_here,
+    private_condition,
     rerun_condition,
     sample,
 )
@@ -55,7 +57,8 @@ NOTES = (
     "a seeded sample of each condition's trials rerun here by the method as installed here "
     "(rerun: trials, isolation, tolerances), compared with the submitted records and reconstructions",
     "the method is the bundle's wheel where it carries one, installed for the rerun (installed)",
-    "not done here: the private test set",
+    "private (with --private DIR): the method on every trial of the private test set's same "
+    "condition; the ratio private/public informs, it passes or fails nothing",
 )
 
 
@@ -154,6 +157,7 @@ def _with_rerun(
     """The condition's entry with its rerun: a rescore that did not reproduce is not rerun
     (its status stands); a rerun that does not reproduce decides the condition."""
     name, k, sha256, shipped = _condition_name(*key), run.pop("k"), run.pop("sha256"), run.pop("shipped")
+    private = run.pop("private")
     if entry["status"] != REPRODUCED or k == 0:
         return entry
     # the method the records say ran (a submission may carry its own label, e.g. a variant)
@@ -185,7 +189,12 @@ def _with_rerun(
             chosen=chosen,
             **run,
         )
-    return {**entry, "status": rerun["status"], "rerun": rerun}
+    out = {**entry, "status": rerun["status"], "rerun": rerun}
+    if private is not None and rerun["status"] != FAILED_CHECK and key[2] == DEFAULT_PROTOCOL:
+        out["private"] = private_condition(
+            method=bases[0], system=key[0], split=key[1], records=records, datasets=private, **run
+        )
+    return out
 
 
 def _conditions(
@@ -212,11 +221,16 @@ def _conditions(
 
 
 def verify(
-    bundle: Path, *, out: Path | None = None, rerun: int | None = RERUN_TRIALS
+    bundle: Path,
+    *,
+    out: Path | None = None,
+    rerun: int | None = RERUN_TRIALS,
+    private: Path | None = None,
 ) -> tuple[Path, dict[str, Any]]:
     """Rescore every submitted trial of ``bundle``, rerun ``rerun`` of each condition's trials
-    (None: all of them; 0: none), and write its verification report (beside the bundle, or
-    in ``out``); returns the report's path and the report."""
+    (None: all of them; 0: none), run the method on the private test set in ``private``
+    where given (its mean beside the public one), and write the verification report
+    (beside the bundle, or in ``out``); returns the report's path and the report."""
     bundle = Path(bundle)
     read = read_bundle(bundle)
     records, problems = valid_records(read.header, read.records)
@@ -237,6 +251,7 @@ def verify(
             "profile": read.header["profile"],
             "isolation": isolation,
             "shipped": shipped,
+            "private": private,
         }
         conditions = _conditions(by_condition, saved, settings, rerun=rerun, sha256=read.sha256)
     installation = (
