@@ -163,9 +163,12 @@ def test_a_run_on_it_keeps_its_records_apart(private_set, results_dir, tmp_path,
     assert main([*argv, "--profile", "smoke", "--out", str(out)]) == 0
     table = out.read_text()
     assert fingerprint(KEY) in table
-    rows = [line for line in table.splitlines() if line.startswith("| enkf")]
+    rows = [line for line in table.splitlines() if line.startswith("| enkf") and f"| {SYSTEM}" in line]
     assert [row.split("|")[3].strip() for row in rows] == ["id", "ood"]
     assert all("(2)" in row and "[" in row for row in rows)
+    [per_method] = [line for line in table.splitlines() if line.startswith("| enkf") and line not in rows]
+    cells = [c.strip() for c in per_method.split("|")[1:-1]]
+    assert cells[1] == "2" and sum(int(c) for c in cells[3:]) == 2  # each condition counted once
 
 
 def test_the_datasets_variable_also_sends_records_apart(private_set, results_dir, monkeypatch):

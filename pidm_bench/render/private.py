@@ -94,4 +94,20 @@ def summary_markdown(summary: pd.DataFrame, *, fingerprint: str) -> str:
         f"Private test set (key fingerprint {fingerprint}) against the public test trials: mean RMSE "
         "and the ratio of means, its CI a bootstrap of each set's trials on their own."
     )
-    return head + "\n\n" + tabulate(rows, headers="keys", tablefmt="github") + "\n"
+    per_method = [
+        {
+            "method": method,
+            "conditions": len(g),
+            "median ratio": fmt(float(g["ratio"].median()), 3),
+            "private worse (CI above 1)": int((g["ci_low"] > 1).sum()),
+            "private better (CI below 1)": int((g["ci_high"] < 1).sum()),
+            "no detectable difference": int(((g["ci_low"] <= 1) & (g["ci_high"] >= 1)).sum()),
+        }
+        for method, g in summary.groupby("method", sort=True)
+    ]
+    by_method = (
+        "Per method: on how many conditions the private set's mean RMSE is detectably above the "
+        "public one (a method fitted to the public test trials would be), below it, or neither.\n\n"
+        + tabulate(per_method, headers="keys", tablefmt="github")
+    )
+    return head + "\n\n" + by_method + "\n\n" + tabulate(rows, headers="keys", tablefmt="github") + "\n"

@@ -250,6 +250,9 @@ def cost_rows(inputs: SiteInputs) -> list[list[str]]:
 
 
 PREMISE_PAGE = "leaderboard_premise.html"
+# written by 'pidm-bench datasets private-summary --out leaderboard/private_summary.md': the
+# only thing of a private test set that is committed
+PRIVATE_SUMMARY = "private_summary.md"
 PREMISE_INTRO = (
     "The paper's headline is about stiff and hyperchaotic systems, and its own instances are "
     "neither (Hyper5D is periodic, its Rabinovich-Fabrikant a limit cycle). These three systems "
@@ -363,6 +366,26 @@ def write_leaderboard_pages(
                 )
             ]
             if premise
+            else []
+        ),
+        *(
+            [
+                Section(
+                    "private",
+                    "A private test set",
+                    [
+                        Links(
+                            [
+                                Link(
+                                    PRIVATE_SUMMARY,
+                                    "each method on a private test set, against the public one",
+                                )
+                            ]
+                        )
+                    ],
+                )
+            ]
+            if (out / PRIVATE_SUMMARY).is_file()
             else []
         ),
         Section("notes", "Notes", [Notes(inputs.notes)]),
