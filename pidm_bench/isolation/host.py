@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import dataclasses
 import functools
 import importlib.util
 import os
@@ -148,6 +149,8 @@ class WorkerHost:
             raise ValueError(f"WorkerHost runs {PROCESS!r} or {SANDBOX!r}, not {isolation!r}")
         self.request, self.isolation = request, isolation
         self.limits = limits or WorkerLimits()
+        if request.device.startswith("cuda"):  # the CUDA driver's host mappings count as data
+            self.limits = dataclasses.replace(self.limits, memory_mb=None)
         self.group: PidsGroup | None = None
         self.facts_limits: dict[str, Any] = {}
         try:  # from metadata, before any of the method's code runs: its model cache folder

@@ -9,7 +9,8 @@ How each is held, and where it cannot be:
 * memory: ``RLIMIT_DATA``, the private writable memory of the process (the heap, every
   anonymous mapping, the thread stacks), as root and as a user. An allocation past it fails
   inside the worker (``MemoryError``, torch's "can't allocate memory"): the trial fails, its
-  record says the limit was reached, and the run goes on.
+  record says the limit was reached, and the run goes on. Not on a GPU device, where the
+  CUDA driver's host mappings would count against it.
 * processes: the kernel counts ``RLIMIT_NPROC`` per user over all of that user's tasks
   (threads included), so a worker gets its user's count at start plus ``processes``. The
   kernel never applies it to root: there a pids cgroup (v1 or v2, where the harness can
