@@ -17,6 +17,7 @@ from pidm_bench.data.manifest import load_manifest
 from pidm_bench.data.paths import DATASETS_ENV, package_datasets
 from pidm_bench.data.private import build_private, fingerprint, private_seed, private_split
 from pidm_bench.data.splits import SPLITS, TEST_SPLITS
+from pidm_bench.isolation import sandbox
 from pidm_bench.store.results import load_records
 
 # one worker runs this module: its costly fixtures are built once (pytest-xdist loadgroup)
@@ -211,6 +212,9 @@ def test_run_on_a_folder_without_a_manifest_is_one_line(tmp_path, capsys, monkey
     assert err.count("\n") == 1 and "datasets private --key" in err
 
 
+@pytest.mark.skipif(
+    not sandbox.probe()[0], reason="bubblewrap does not run here: nothing verifies without it"
+)
 def test_verify_runs_the_method_on_the_private_set_beside_the_public_score(private_set, tmp_path, capsys):
     import pidm_bench
     from pidm_bench.execution.verify import report_path

@@ -23,12 +23,15 @@ from pidm_bench.data.api import load_test_set
 from pidm_bench.execution.condition import score_reconstruction
 from pidm_bench.execution.rerun import RERUN_TRIALS, isolation_here
 from pidm_bench.execution.verify import report_path
+from pidm_bench.isolation import sandbox
 from pidm_bench.render.aggregate import condition_stats
 from pidm_bench.render.leaderboard import condition_rows, leaderboard_notes, summary_rows
 from pidm_bench.store import submission
 from pidm_bench.store.results import load_records
 
 REPO = Path(__file__).resolve().parents[1]
+# verification passes only on a sandboxed rerun
+needs_bwrap = pytest.mark.skipif(not sandbox.probe()[0], reason="bubblewrap does not run here")
 
 # one worker runs this module: its costly fixtures are built once (pytest-xdist loadgroup)
 pytestmark = pytest.mark.xdist_group("submission")
@@ -285,6 +288,8 @@ def test_a_plugin_name_registered_here_by_another_distribution_is_refused(
 @pytest.fixture(scope="module")
 def verified_bundle(genuine_bundle, tmp_path_factory):
     """The genuine bundle in a folder of its own, verified there (its report beside it)."""
+    if not sandbox.probe()[0]:
+        pytest.skip("bubblewrap does not run here: nothing verifies without the sandbox")
     bundle = Path(shutil.copy(genuine_bundle[0], tmp_path_factory.mktemp("verified")))
     assert main(["verify", str(bundle)]) == 0
     return bundle, report_path(bundle)
@@ -310,7 +315,7 @@ def test_an_honest_bundle_verifies_and_merges_as_verified(verified_bundle, tmp_p
     assert all(r["status"] == "reproduced" and len(r["trials"]) == RERUN_TRIALS for r in reruns)
     assert {r["isolation"] for r in reruns} == {isolation_here()} == {report["rerun"]["isolation"]}
     assert len({tuple(r["trials"]) for r in reruns}) > 1  # each condition draws its own sample
-    assert any("not done here: the private test set" in n for n in report["notes"])
+    assert any(n.startswith("private (with --private DIR)") for n in report["notes"])
     assert report["installed"] == {"from": "the method as installed here (the bundle carries no wheel)"}
     assert _merge(bundle, tmp_path / "found") == 0  # the report beside the bundle
     assert _merge(bundle, tmp_path / "named", "--report", str(report_file)) == 0
@@ -428,6 +433,7 @@ def test_a_bundle_without_reconstructions_fails_verification_but_merges_self_rep
     }
 
 
+@needs_bwrap
 def test_a_plugins_bundle_carries_its_wheel_and_verify_installs_it_to_rerun(plugins, tmp_path, monkeypatch):
     """The example plugin's wheel rides in its bundle; verify, where the plugin is not
     installed, installs that wheel, reruns the sample with it, and leaves nothing behind."""
@@ -478,3 +484,16 @@ def test_a_wheel_that_does_not_match_its_hash_is_refused(genuine_bundle, tmp_pat
     assert main(["verify", str(forged)]) == 2
     err = capsys.readouterr().err
     assert "does not match its stated sha256" in err and err.count("\n") == 1
+
+
+def test_a_rerun_outside_the_sandbox_does_not_verify(genuine_bundle, tmp_path, monkeypatch, capsys):
+    from pidm_bench.execution import verify as verify_module
+
+    monkeypatch.setattr(verify_module, "isolation_here", lambda: "process")
+    bundle = Path(shutil.copy(genuine_bundle[0], tmp_path))
+    assert main(["verify", str(bundle), "--rerun", "1"]) == 1
+    report = json.loads(report_path(bundle).read_text())
+    reruns = [c["rerun"] for c in report["conditions"].values()]
+    assert {r["status"] for r in reruns} == {"failed"} and {r["isolation"] for r in reruns} == {"process"}
+    assert all("outside the sandbox" in r["why"] for r in reruns) and report["passed"] is False
+    assert "outside the sandbox" in capsys.readouterr().out

@@ -24,7 +24,7 @@ import numpy as np
 
 from pidm_bench import __version__
 from pidm_bench.core.errors import BenchError
-from pidm_bench.core.kinds import FAILED
+from pidm_bench.core.kinds import FAILED, SANDBOX
 from pidm_bench.core.registry import registry
 from pidm_bench.data.api import load_test_set
 from pidm_bench.data.protocols import DEFAULT_PROTOCOL
@@ -189,6 +189,14 @@ def _with_rerun(
             chosen=chosen,
             **run,
         )
+    if rerun["status"] == REPRODUCED and rerun.get("isolation") != SANDBOX:
+        # only the harness's sandboxed rerun verifies: a plain worker could read the truth
+        rerun = {
+            **rerun,
+            "status": FAILED_CHECK,
+            "why": "reproduced outside the sandbox (bubblewrap does not "
+            "run here), which does not verify; verify on a machine where it runs",
+        }
     out = {**entry, "status": rerun["status"], "rerun": rerun}
     if private is not None and rerun["status"] != FAILED_CHECK and key[2] == DEFAULT_PROTOCOL:
         out["private"] = private_condition(
