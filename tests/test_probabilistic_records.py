@@ -197,8 +197,10 @@ def test_crps_pages_say_when_records_have_no_probabilistic_scores(smoke_records,
 def test_official_records_without_the_scores_are_named_and_the_page_says_so(tmp_path):
     from pathlib import Path
 
+    from pidm_bench.systems import SYSTEM_NAMES
+
     official = Path(__file__).resolve().parents[1] / "leaderboard" / "results"
-    records = load_records(official, "cpu")
+    records = load_records(official, "cpu").of_systems(SYSTEM_NAMES)  # the paper's suite, as published
     scored = {r["method"] for r in records if "crps_kind" in (r.get("metrics") or {})}
     unscored = sorted({r["method"] for r in records} - scored)
     assert records and unscored  # most official records were made before the scores
