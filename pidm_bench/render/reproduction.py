@@ -424,8 +424,9 @@ def write_reproduction(
             "procedure and budget on validation only (docs/tuning.md); enkf and enks are oracles (given the "
             "parameters); enkf-aug and enks-aug are not.",
         ],
-        f"The verdict's {len(claims)} rows: the paper's quantitative and comparative claims, and what "
-        "its learned prior adds over 4D-Var, tested on our frozen, paired "
+        f"The verdict's {len(claims)} rows: the paper's quantitative and comparative claims, what "
+        "its learned prior adds over 4D-Var, and its claims about stiff and hyperchaotic systems asked "
+        "again on systems where those premises hold, tested on our frozen, paired "
         "trials. " + tally_text(claims) + ".",
     )
     sections = [
