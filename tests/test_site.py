@@ -16,6 +16,7 @@ visible rows.
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import shutil
@@ -57,7 +58,7 @@ def site(tmp_path_factory: pytest.TempPathFactory) -> Path:
     common = {"systems": SYSTEMS, "profile": "smoke", "results_dir": results, "progress": False}
     for method in [*SAVED, UNSAVED]:
         pidm_bench.evaluate(method, trials=4, save_reconstructions=method in SAVED, **common)
-    for method in ("linear-interp", UNSAVED):  # the premise suite: one of its conditions
+    for method in ("linear-interp", UNSAVED, "pidm-dp"):  # the premise suite: one of its conditions
         pidm_bench.evaluate(method, trials=3, **{**common, "systems": [PREMISE_SYSTEM], "splits": "id"})
     for lam in (0, 1):  # two ablation labels: enough to draw the curve
         label = f"linear-interp@lambda={lam}"
@@ -131,6 +132,15 @@ def test_the_premise_suite_has_its_own_page_ranks_and_system_page(site: Path) ->
     for stem in ("leaderboard", "leaderboard_conditions", "leaderboard_crps"):
         assert PREMISE_SYSTEM not in (site / f"{stem}.md").read_text(encoding="utf-8")
     assert 'href="leaderboard_premise.html"' in (site / "leaderboard.html").read_text(encoding="utf-8")
+
+
+def test_the_index_grades_the_claims_on_the_records_the_report_reads(site: Path) -> None:
+    """Both suites' records: pidm-dp ran only on a premise system here, so a verdict read from
+    the paper's suite alone would leave its premise-true rows untestable."""
+    data = json.loads((site / "site.json").read_text(encoding="utf-8"))
+    index = "; ".join(f"{t['label']}: {t['n']}" for t in data["headline"]["tally"])
+    report = (site / "reproduction.md").read_text(encoding="utf-8")
+    assert index in report
 
 
 def test_every_page_links_home_and_every_local_reference_resolves(site: Path) -> None:

@@ -15,7 +15,7 @@ from pidm_bench.render.site.inputs import SiteInputs
 from pidm_bench.render.site.leaderboard import ablation_figures, write_leaderboard_pages, write_premise_page
 from pidm_bench.render.site.method import write_method_page
 from pidm_bench.render.site.system import write_system_page
-from pidm_bench.store.results import Records, load_records
+from pidm_bench.store.results import Records, latest, load_records, records_frame
 from pidm_bench.systems import PREMISE_SYSTEM_NAMES, SYSTEM_NAMES
 
 
@@ -71,7 +71,9 @@ def write_site(
             paths += write_premise_page(premise, stats)
             for system in premise.systems:
                 paths += write_system_page(premise, system, colors)
-    paths += write_index_page(inputs)
+            for method in [m for m in premise.methods if m not in inputs.methods]:  # its page, from there
+                paths += write_method_page(premise, method, None)
+    paths += write_index_page(inputs, verdict_frame=latest(records_frame(records)))
     _remove_stale(out_dir, paths)
     return paths
 

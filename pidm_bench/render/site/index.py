@@ -15,6 +15,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pandas as pd
+
 import pidm_bench.render.site.figures as figures
 from pidm_bench.data.protocols import get_protocol
 from pidm_bench.render.formats import ASSETS, SITE_DATA, HtmlTable, write_index
@@ -77,7 +79,8 @@ def verdict_table(inputs: SiteInputs, claims: list[Claim]) -> tuple[HtmlTable, s
             row[verdict] = f"{ICONS[claim.verdict]} {row[verdict]}"
     tones = [{"tone": TONE.get(c.verdict, "neutral")} for c in claims]
     return HtmlTable(headers, rows, hrefs=hrefs, row_data=tones, caption="The paper's claims, graded"), (
-        f"The verdict's {len(claims)} rows (the paper's claims and what its prior adds), graded: "
+        f"The verdict's {len(claims)} rows (the paper's claims, what its prior adds, and its claims "
+        "asked again where their premises hold), graded: "
         f"{tally_text(claims)}."
     )
 
@@ -116,15 +119,16 @@ def ranks_section(inputs: SiteInputs, test: RankTest | None) -> Section:
     )
 
 
-def write_index_page(inputs: SiteInputs) -> list[Path]:
+def write_index_page(inputs: SiteInputs, verdict_frame: pd.DataFrame | None = None) -> list[Path]:
     """``site.json`` and the index rendered from it; returns their paths, the per-trial CSV,
-    the rank figure's and the shared files'."""
+    the rank figure's and the shared files'. The verdict reads ``verdict_frame`` (the latest
+    records of both suites, as the reproduction report reads them; default the page's own)."""
     out = inputs.out_dir
     data: dict = {"intro": task_paragraph(inputs)}
     written: list[Path] = []
     if not inputs.stats.empty:
         cards = load_cards(out)
-        claims = evaluate(inputs.frame, inputs.ablation, cards)
+        claims = evaluate(inputs.frame if verdict_frame is None else verdict_frame, inputs.ablation, cards)
         test = rank_test(inputs.stats)
         verdict, headline_text = verdict_table(inputs, claims)
         data["headline"] = headline(inputs, claims, test)
