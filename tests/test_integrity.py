@@ -417,6 +417,21 @@ def test_a_worker_cannot_start_more_tasks_than_its_limit(results_dir, plugins, i
     assert 0 < started < DEFAULT_PROCESSES
 
 
+def test_a_pids_group_left_by_a_killed_harness_is_removed_by_the_next_worker():
+    from pidm_bench.isolation.limits import PidsGroup
+
+    group = PidsGroup(DEFAULT_PROCESSES)
+    if group.path is None:
+        pytest.skip("no pids cgroup can be created here (not root, or none mounted)")
+    left = group.path  # as a harness killed by SIGKILL leaves it: empty, not removed
+    group.path = None
+    following = PidsGroup(DEFAULT_PROCESSES)
+    assert not left.exists() and following.path is not None and following.path.exists()
+    made = following.path
+    following.remove()
+    assert not made.exists()
+
+
 def test_a_plugin_walking_the_stack_finds_no_truth_in_its_worker(results_dir, plugins):
     run(_spec(results_dir, "walks-stack", trials=2))
     records = sorted(load_records(results_dir), key=lambda r: r["trial"])

@@ -42,6 +42,7 @@ DEFAULT_TMP_MB = 1024
 # the phrases an allocation that failed under RLIMIT_DATA leaves in the worker's error
 OUT_OF_MEMORY = ("MemoryError", "can't allocate memory", "Cannot allocate memory", "std::bad_alloc")
 _CGROUP_ROOTS = (Path("/sys/fs/cgroup/pids"), Path("/sys/fs/cgroup"))
+_GROUP_PREFIX = "pidm-bench-worker-"
 
 
 @dataclass(frozen=True)
@@ -114,7 +115,12 @@ class PidsGroup:
             limit = "pids.max"
             if root == Path("/sys/fs/cgroup") and "pids" not in _read(root / "cgroup.subtree_control"):
                 continue  # v2 without the pids controller delegated to children
-            path = root / f"pidm-bench-worker-{uuid.uuid4().hex[:12]}"
+            # groups left by a harness that was killed before it could remove them: an empty
+            # one goes (one in use by a living worker is not empty, and rmdir refuses it)
+            for stale in root.glob(f"{_GROUP_PREFIX}*"):
+                with contextlib.suppress(OSError):
+                    stale.rmdir()
+            path = root / f"{_GROUP_PREFIX}{uuid.uuid4().hex[:12]}"
             try:
                 path.mkdir()
                 (path / limit).write_text(str(processes))
