@@ -423,12 +423,18 @@ def test_a_pids_group_left_by_a_killed_harness_is_removed_by_the_next_worker():
     group = PidsGroup(DEFAULT_PROCESSES)
     if group.path is None:
         pytest.skip("no pids cgroup can be created here (not root, or none mounted)")
-    left = group.path  # as a harness killed by SIGKILL leaves it: empty, not removed
+    # as a harness killed by SIGKILL leaves it: empty, not removed, its creator gone
+    left = group.path.rename(group.path.with_name("pidm-bench-worker-999999999-dead"))
     group.path = None
     following = PidsGroup(DEFAULT_PROCESSES)
     assert not left.exists() and following.path is not None and following.path.exists()
+    living = PidsGroup(DEFAULT_PROCESSES)  # a living harness's empty group stays
+    another = PidsGroup(DEFAULT_PROCESSES)
+    assert living.path is not None and living.path.exists()
+    another.remove()
     made = following.path
     following.remove()
+    living.remove()
     assert not made.exists()
 
 

@@ -21,7 +21,7 @@ from pidm_bench.execution.api import DEVICE_PATTERN
 from pidm_bench.execution.spec import DEFAULT_RETRIES
 from pidm_bench.isolation.limits import DEFAULT_MEMORY_MB
 from pidm_bench.store.results import DEFAULT_RESULTS
-from pidm_bench.systems import SUITES, get_system
+from pidm_bench.systems import expand_suites, get_system
 
 
 class Parser(argparse.ArgumentParser):
@@ -82,7 +82,7 @@ def systems(value: str) -> list[str]:
     """``--system`` as the list of systems (the paper's five for ``all``, the three where its
     premises hold for ``premise``), each checked: an unknown name is a one-line error naming
     the valid ones."""
-    chosen = [name for item in value.split(",") for name in SUITES.get(item, (item,))]
+    chosen = expand_suites(value.split(","))
     for name in chosen:
         get_system(name)
     return chosen

@@ -31,6 +31,7 @@ from pidm_bench.data.paths import DATASETS_ENV
 from pidm_bench.data.private import private_results_dir
 from pidm_bench.execution.api import run_spec
 from pidm_bench.execution.runner import run
+from pidm_bench.execution.spec import RunSpec
 from pidm_bench.isolation import sandbox
 from pidm_bench.science.statistics import ratio_of_means
 from pidm_bench.store.results import SCORE, latest, load_records, records_frame, results_file
@@ -92,6 +93,37 @@ def _compare(
     return None
 
 
+def _run_here(
+    method: str,
+    label: str,
+    profile: str,
+    system: str,
+    split: str,
+    folder: Path,
+    isolation: str,
+    *,
+    trial_indices: list[int] | None = None,
+    **options: Any,
+) -> RunSpec:
+    """Run ``method`` (its records named ``label``) on one condition in this process, into
+    ``folder``, one attempt per trial; the spec it ran (``options``: run_spec's)."""
+    spec = run_spec(
+        method,
+        [system],
+        [split],
+        profile=profile,
+        results_dir=folder,
+        isolation=isolation,
+        progress=False,
+        retries=0,
+        label=label,
+        **options,
+    )
+    spec = replace(spec, trial_indices=trial_indices)
+    run(spec, workers=1)
+    return spec
+
+
 def rerun_condition(
     *,
     method: str,
@@ -111,20 +143,18 @@ def rerun_condition(
     entry: dict[str, Any] = {"status": REPRODUCED, "trials": chosen, "isolation": isolation}
     with tempfile.TemporaryDirectory(prefix="pidm-bench-verify-") as work:
         folder = Path(work)
-        spec = run_spec(
+        spec = _run_here(
             method,
-            [system],
-            [split],
-            profile=profile,
+            label,
+            profile,
+            system,
+            split,
+            folder,
+            isolation,
             protocol=protocol,
-            results_dir=folder,
-            isolation=isolation,
             save_reconstructions=True,
-            progress=False,
-            retries=0,
-            label=label,
+            trial_indices=chosen,
         )
-        run(replace(spec, trial_indices=chosen), workers=1)
         rerun = {r["trial"]: r for r in load_records(folder, profile, protocol) if r["method"] == spec.name}
         path = results_file(folder, profile, spec.name, system, split, protocol)
         lines = {
@@ -176,18 +206,7 @@ def private_condition(
         return {"n": 0, "why": f"the private test set has no {system}"}
     with tempfile.TemporaryDirectory(prefix="pidm-bench-private-") as work, _datasets(datasets):
         folder = Path(work)
-        spec = run_spec(
-            method,
-            [system],
-            [split],
-            profile=profile,
-            results_dir=folder,
-            isolation=isolation,
-            progress=False,
-            retries=0,
-            label=label,
-        )
-        run(spec, workers=1)
+        _run_here(method, label, profile, system, split, folder, isolation)
         private = latest(
             records_frame(load_records(private_results_dir(folder, datasets), profile, datasets=datasets))
         )

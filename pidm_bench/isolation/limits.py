@@ -115,12 +115,15 @@ class PidsGroup:
             limit = "pids.max"
             if root == Path("/sys/fs/cgroup") and "pids" not in _read(root / "cgroup.subtree_control"):
                 continue  # v2 without the pids controller delegated to children
-            # groups left by a harness that was killed before it could remove them: an empty
-            # one goes (one in use by a living worker is not empty, and rmdir refuses it)
+            # groups left by a harness killed before it could remove them (its pid is in the
+            # name, and that process is gone): a living harness's group, even one its worker
+            # has not joined yet, is never touched
             for stale in root.glob(f"{_GROUP_PREFIX}*"):
-                with contextlib.suppress(OSError):
-                    stale.rmdir()
-            path = root / f"{_GROUP_PREFIX}{uuid.uuid4().hex[:12]}"
+                creator = stale.name[len(_GROUP_PREFIX) :].split("-", 1)[0]
+                if creator.isdigit() and not Path(f"/proc/{creator}").exists():
+                    with contextlib.suppress(OSError):
+                        stale.rmdir()
+            path = root / f"{_GROUP_PREFIX}{os.getpid()}-{uuid.uuid4().hex[:12]}"
             try:
                 path.mkdir()
                 (path / limit).write_text(str(processes))

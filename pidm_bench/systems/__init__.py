@@ -35,6 +35,11 @@ _ALL: dict[str, System] = {**SYSTEMS, **PREMISE_SYSTEMS}
 SUITES: dict[str, tuple[str, ...]] = {"all": SYSTEM_NAMES, "premise": PREMISE_SYSTEM_NAMES}
 
 
+def expand_suites(names: list[str] | tuple[str, ...]) -> list[str]:
+    """``names`` with each suite's name (``all``, ``premise``) replaced by its systems."""
+    return [name for item in names for name in SUITES.get(item, (item,))]
+
+
 def get_system(name: str) -> System:
     """The system called ``name`` (either suite); an unknown name raises a one-line error
     listing the valid ones."""
@@ -52,6 +57,7 @@ __all__ = [
     "SYSTEMS",
     "SYSTEM_NAMES",
     "LyapunovSettings",
+    "expand_suites",
     "SolverSettings",
     "System",
     "get_system",
