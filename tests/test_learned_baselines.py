@@ -1,4 +1,4 @@
-"""The learned baselines (csdi, gru-ode, esn) on a smoke-sized Lorenz63 problem: shapes,
+"""The learned baselines (csdi, gru-ode, esn, sda) on a smoke-sized Lorenz63 problem: shapes,
 finiteness, determinism under a seed, independence of batch composition, checkpoints, and
 the science each one must get right."""
 
@@ -20,6 +20,7 @@ from pidm_bench.methods.csdi.diffusion import QuadSchedule, random_cond_mask, wi
 from pidm_bench.methods.esn import ESN
 from pidm_bench.methods.gru_ode import GRUODE
 from pidm_bench.methods.interpolation import LinearInterp
+from pidm_bench.methods.sda import SDA
 from pidm_bench.systems import get_system
 from pidm_bench.tuning import rmse_per_trial
 
@@ -27,7 +28,7 @@ from pidm_bench.tuning import rmse_per_trial
 pytestmark = pytest.mark.xdist_group("learned_baselines")
 
 SYSTEM = get_system("lorenz63")
-METHODS = [CSDI, GRUODE, ESN]
+METHODS = [CSDI, GRUODE, ESN, SDA]
 
 
 class _Split:

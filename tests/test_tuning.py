@@ -24,7 +24,7 @@ from pidm_bench.systems import SYSTEM_NAMES, get_system
 from pidm_bench.tuning.budget import EpochMonitor, OverCap, cpu_limit
 from pidm_bench.tuning.study import run_study
 
-TUNED = ["pidm-dp", "csdi", "gru-ode", "esn", "4dvar"]
+TUNED = ["pidm-dp", "csdi", "gru-ode", "esn", "4dvar", "sda"]
 SYSTEM = get_system("lorenz63")
 # a space that trains the smoke PIDM-DP network in well under a second per trial
 TINY = {"lr": FloatRange(1e-4, 1e-2, log=True), "epochs": IntRange(1, 3), "steps": Choice([4, 8])}
@@ -75,7 +75,7 @@ def test_a_space_that_is_no_override_is_named():
     assert any("hidden" in p and "int" in p for p in problems)
 
 
-@pytest.mark.parametrize("name", ["pidm-dp", "csdi", "gru-ode"])
+@pytest.mark.parametrize("name", ["pidm-dp", "csdi", "gru-ode", "sda"])
 def test_each_learned_method_passes_the_monitor_to_its_training_loop(name):
     cls = get_method(name)
     config = cls.configure("smoke", SYSTEM, {"epochs": 2, "patience": 2})

@@ -18,7 +18,7 @@ def add_tune(sub: Any) -> None:
         "tune",
         help="tune a method's cpu profile on validation (optuna TPE, CPU-time caps per trial)",
     )
-    p.add_argument("--method", required=True, help="pidm-dp, csdi, gru-ode or esn")
+    p.add_argument("--method", required=True, help="pidm-dp, csdi, gru-ode, esn, sda or 4dvar")
     p.add_argument("--system", required=True, help="one system, e.g. lorenz63")
     p.add_argument("--trials", type=POSITIVE_INT, default=16, help="trials of the study (default 16)")
     add_out(p, default=str(DEFAULT_OUT), help=f"the study file's folder (default {DEFAULT_OUT})")

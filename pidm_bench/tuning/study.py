@@ -205,7 +205,8 @@ def run_study(
     if not space:
         raise BenchError(
             f"{method_name} declares no search space (it is not tuned, or it takes another "
-            "method's profile: pure-ai and ddpm-prior take pidm-dp's); tune pidm-dp, csdi, gru-ode or esn"
+            "method's profile: pure-ai and ddpm-prior take pidm-dp's); "
+            "tune pidm-dp, csdi, gru-ode, esn, sda or 4dvar"
         )
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     threads = torch.get_num_threads()
