@@ -244,14 +244,6 @@ class CSDI(OneNetworkState, Method):
         x = torch.as_tensor(x_norm, dtype=torch.float32, device=self.device)
         return ((x - self.net.feature_mean) / self.net.feature_std).transpose(1, 2)
 
-    def _windows(self, x: np.ndarray, rng: np.random.Generator, count: int) -> np.ndarray:
-        """``count`` random windows per trajectory of x (N, L, D) -> (N * count, window, D)."""
-        n, length, _ = x.shape
-        window = min(self.config["window"], length)
-        starts = rng.integers(0, length - window + 1, size=(n, count))
-        rows = starts[..., None] + np.arange(window)
-        return x[np.arange(n)[:, None, None], rows].reshape(n * count, window, -1)
-
     def _loss(self, batch: tuple[torch.Tensor, int]) -> torch.Tensor:
         """Noise loss of clean windows (B, K, W) under random (or protocol) masks with noisy
         conditioning values; all randomness from the batch's own seed."""
@@ -274,44 +266,16 @@ class CSDI(OneNetworkState, Method):
         return noise_loss(self.net, self.schedule, target, cond_values, mask, g)
 
     def fit(self, data: TrainingData) -> dict[str, Any]:
-        import torch
+        from pidm_bench.methods.common.windows import fit_on_windows
 
-        from pidm_bench.methods.common.torch_utils import TrainConfig, train
-
-        c = self.config
-        norm = data.normalisation
-        train_x = norm.normalise_states(data.load("train", c["n_train"]).states)
-        val_x = norm.normalise_states(data.load("val", c["n_val"]).states)
-        flat = train_x.reshape(-1, train_x.shape[-1])
-        self.net.feature_mean.copy_(torch.as_tensor(flat.mean(axis=0)))
-        self.net.feature_std.copy_(torch.as_tensor(flat.std(axis=0) + 1e-6))
-        val_windows = self._standardise(self._windows(val_x, np.random.default_rng(c["seed"]), 4))
-        val = [
-            (val_windows[i : i + c["batch_size"]], c["seed"] + i)
-            for i in range(0, len(val_windows), c["batch_size"])
-        ]
-
-        def train_batches(epoch: int):
-            rng = np.random.default_rng([c["seed"], epoch])
-            windows = self._standardise(self._windows(train_x, rng, c["windows_per_traj"]))
-            order = rng.permutation(len(windows))
-            for j, i in enumerate(range(0, len(order), c["batch_size"])):
-                yield windows[order[i : i + c["batch_size"]]], int(rng.integers(2**62)) + j
-
-        config = TrainConfig(
-            epochs=c["epochs"],
-            lr=c["lr"],
-            weight_decay=c["weight_decay"],
-            patience=c["patience"],
-            max_seconds=c["max_seconds"],
-            monitor=data.monitor,
-        )
-        return train(
-            self.net,
-            self._loss,
-            train_batches,
-            lambda: val,
-            config,
+        return fit_on_windows(
+            network=self.net,
+            config=self.config,
+            data=data,
+            window=self.config["window"],
+            val_windows_per_traj=4,
+            standardise=self._standardise,
+            loss=self._loss,
             desc=f"csdi {self.system.name}",
             progress=self.progress,
         )

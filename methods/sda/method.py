@@ -161,14 +161,6 @@ class SDA(OneNetworkState, Method):
         x = torch.as_tensor(x_norm, dtype=torch.float32, device=self.device)
         return (x - self.score.feature_mean) / self.score.feature_std
 
-    def _windows(self, x: np.ndarray, rng: np.random.Generator, count: int) -> np.ndarray:
-        """``count`` random windows of 2k + 1 states per trajectory of x (N, L, D)."""
-        n, length, _ = x.shape
-        window = self.score.window
-        starts = rng.integers(0, length - window + 1, size=(n, count))
-        rows = starts[..., None] + np.arange(window)
-        return x[np.arange(n)[:, None, None], rows].reshape(n * count, window, -1)
-
     def _loss(self, batch: tuple[torch.Tensor, int]) -> torch.Tensor:
         from pidm_bench.methods.common.torch_utils import torch_generator
         from pidm_bench.methods.sda.posterior import denoising_loss
@@ -177,46 +169,16 @@ class SDA(OneNetworkState, Method):
         return denoising_loss(self.score, self.schedule, windows, torch_generator(seed, self.device))
 
     def fit(self, data: TrainingData) -> dict[str, Any]:
-        import torch
+        from pidm_bench.methods.common.windows import fit_on_windows
 
-        from pidm_bench.methods.common.torch_utils import TrainConfig, train
-
-        c = self.config
-        norm = data.normalisation
-        train_x = norm.normalise_states(data.load("train", c["n_train"]).states)
-        val_x = norm.normalise_states(data.load("val", c["n_val"]).states)
-        flat = train_x.reshape(-1, train_x.shape[-1])
-        self.score.feature_mean.copy_(torch.as_tensor(flat.mean(axis=0)))
-        self.score.feature_std.copy_(torch.as_tensor(flat.std(axis=0) + 1e-6))
-        # a fixed validation set of windows and noise, so the selected epoch is a function of
-        # the weights alone
-        val_windows = self._standardise(self._windows(val_x, np.random.default_rng(c["seed"]), 16))
-        val = [
-            (val_windows[i : i + c["batch_size"]], c["seed"] + i)
-            for i in range(0, len(val_windows), c["batch_size"])
-        ]
-
-        def train_batches(epoch: int):
-            rng = np.random.default_rng([c["seed"], epoch])
-            windows = self._standardise(self._windows(train_x, rng, c["windows_per_traj"]))
-            order = rng.permutation(len(windows))
-            for j, i in enumerate(range(0, len(order), c["batch_size"])):
-                yield windows[order[i : i + c["batch_size"]]], int(rng.integers(2**62)) + j
-
-        config = TrainConfig(
-            epochs=c["epochs"],
-            lr=c["lr"],
-            weight_decay=c["weight_decay"],
-            patience=c["patience"],
-            max_seconds=c["max_seconds"],
-            monitor=data.monitor,
-        )
-        return train(
-            self.score,
-            self._loss,
-            train_batches,
-            lambda: val,
-            config,
+        return fit_on_windows(
+            network=self.score,
+            config=self.config,
+            data=data,
+            window=self.score.window,
+            val_windows_per_traj=16,
+            standardise=self._standardise,
+            loss=self._loss,
             desc=f"sda {self.system.name}",
             progress=self.progress,
         )
