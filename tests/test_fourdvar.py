@@ -190,15 +190,12 @@ def test_strong_constraint_cost_roughens_with_window():
 
 
 def test_cycled_4dvar_twin_against_dapper():
-    """Bocquet and Sakov (2013) fig. 4 as DAPPER runs it, lag 1, xB 0.2: DAPPER's Var4D
+    """Bocquet and Sakov (2013) fig. 4 as DAPPER runs it, lag 1, B = 0.2 I: DAPPER's Var4D
     scores rmse.a 0.46. Ours, shortened to 150 cycles (50 scored after the 20 time units
-    of burn-in) of one seed and 3 Gauss-Newton iterations (10 change it by 0.01), scores
-    0.65 (0.664 at DAPPER's 1000 cycles, two seeds): 44% above the published figure, a
-    discrepancy not yet explained (methods/variational/twin.py). The band is ours, so this
-    test guards the scheme against regressions, not its calibration. What it must show
-    whatever the calibration: the analysis beats the observations (R = I) and a smaller
-    background variance, closer to the true forecast error, lowers it (xB 0.02: 0.50)."""
+    of burn-in) of one seed and 3 Gauss-Newton iterations, scores 0.47 (0.457 at DAPPER's
+    1000 cycles, two seeds). The band guards the calibration; a larger background variance
+    (B = I) must score worse (0.56), and a climatological B (about 13 I) would score 0.65."""
     setup = bocquet_sakov2013_lorenz96(150)
     score = var4d_twin(setup, 1, 0.2, seeds=[0], iterations=3)
-    assert 0.55 < score < 0.75, score
-    assert var4d_twin(setup, 1, 0.02, seeds=[0], iterations=3) < score - 0.08
+    assert 0.41 < score < 0.53, score
+    assert var4d_twin(setup, 1, 1.0, seeds=[0], iterations=3) > score + 0.05

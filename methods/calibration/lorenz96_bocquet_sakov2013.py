@@ -3,7 +3,7 @@
 fig. 4), as DAPPER's ``mods/Lorenz96/sakov2008.py`` sets it: dt 0.05 (4 RK4 steps per
 cycle), every variable observed with R = I, X0 ~ N(e_1, 0.001 I), burn-in 20 time units.
 Scores: the iEnKS's and cycled strong-constraint 4D-Var's rmse.a (the analysis at each
-window's end), 4D-Var at lags 1, 2, 4 with DAPPER's background scalings.
+window's end), 4D-Var at lags 1, 2, 4 with DAPPER's background scalings of B = I.
 
 Full runs: 1000 cycles (DAPPER's), 2 seeds. Quick: 250 cycles, 1 seed.
 """
@@ -33,16 +33,15 @@ def _var4d(lag: int, xb: float):
         cycles, seeds = (250, [0]) if quick else (1000, [0, 1])
         return var4d_twin(bocquet_sakov2013_lorenz96(cycles), lag=lag, xb=xb, seeds=seeds)
 
-    run.__doc__ = f"Cycled strong-constraint 4D-Var, lag {lag} cycles, B = {xb:g} x the climatology."
+    run.__doc__ = f"Cycled strong-constraint 4D-Var, lag {lag} cycles, B = {xb:g} I."
     return run
 
 
 # DAPPER's Var4D lines of the same file: (lag, xB, published rmse.a)
 VAR4D = ((1, 0.2, 0.46), (2, 0.1, 0.39), (4, 0.02, 0.37))
-VAR4D_GAP = (
-    "not reproduced yet: our full runs give 0.664 / 0.591 / 0.491 at lags 1 / 2 / 4 (33-52% high, the "
-    "ordering kept; methods/variational/twin.py says what was checked); the band is the published "
-    "figure's +-12%, so the case fails until the gap is found"
+VAR4D_NOTE = (
+    "B = xB I, as DAPPER's Var4D had it when these scores were made (its default B became the "
+    "truth's climatology in 2019, about 13 I here, with which the published xB score 0.66 / 0.59 / 0.49)"
 )
 
 CASES = (
@@ -71,7 +70,7 @@ CASES = (
             source=SOURCE + f", Var4D(Lag={lag}, xB={xb:g})",
             band=(round(published * 0.88, 3), round(published * 1.12, 3)),
             run=_var4d(lag, xb),
-            note=VAR4D_GAP,
+            note=VAR4D_NOTE,
         )
         for lag, xb, published in VAR4D
     ),

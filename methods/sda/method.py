@@ -116,15 +116,22 @@ class SDA(OneNetworkState, Method):
             "patience": 20,
             "max_seconds": 30.0,
         },
+        # the best in-cap trial of the Lorenz-63 study (docs/tuning.md; leaderboard/tuning/
+        # sda-lorenz63.json: trial 14, validation score 6.86, 48 CPU-s of training, 1.04
+        # CPU-s per reconstruction), carried to the other systems
         "cpu": {
             **_REFERENCE,
-            "width": 64,
+            "lr": 1.97e-3,
+            "order": 4,
+            "width": 128,
             "depth": 3,
-            "windows_per_traj": 16,
+            "epochs": 30,
+            "windows_per_traj": 64,
             "batch_size": 128,
-            "epochs": 20,
             "steps": 32,
-            "n_samples": 2,
+            "corrections": 0,
+            "gamma": 2.67e-2,
+            "n_samples": 4,
             "n_train": 900,
             "n_val": 20,
             "patience": 40,

@@ -6,9 +6,11 @@ variables, RK4 at dt 0.05, every variable observed every 0.2 with R = I), where 
 
 The scheme, as DAPPER's ``Var4D`` runs it (``dapper/da_methods/variational.py``):
 
-* the background covariance is static: ``xB`` times the climatological covariance of the
-  truth run itself (DAPPER: ``np.cov(xx.T)`` over the whole truth; here over the truth at
-  the stored observation spacing, spin-up included as there);
+* the background covariance is static: ``B = xB I``. The published scores were made with
+  DAPPER's original ``Var4D``, whose ``B=None`` default was the identity (``B = eye(Nx)``,
+  commit 66b03d42, 2019-06-21, where the scores already stand); since 07386226 (2019-10-02)
+  the default is the truth's climatological covariance ``np.cov(xx.T)``, about 13 I on
+  Lorenz-96, so the published xB no longer match it (that B scores 0.664 / 0.591 / 0.491);
 * the window holds the last ``lag`` observation cycles and moves by one cycle; only the
   newest observation (at the window's end) is assimilated, each one once;
 * each analysis is incremental: ``x0 = xb + B^(1/2) w`` at the window's start, and 10
@@ -26,13 +28,8 @@ analysis times, here also averaged over seeds. The truth and observations come f
 ``methods.ensemble.twin`` (shared with the ensemble twins).
 
 Measured at DAPPER's length (1000 cycles, T = 200; seeds 0 and 1; 10 iterations): lag 1
-0.664, lag 2 0.591, lag 4 0.491, against the published 0.46, 0.39 and 0.37. The ordering
-holds and the gap is 33-52%, not explained yet: the scheme above is DAPPER's as read, and
-the per-cycle errors are steady (no divergent cycles; lag 1's 10th-90th percentiles
-0.55-0.77). A smaller background scaling helps ours (lag 1: xB 0.02 gives 0.50), as if
-our climatological B were larger than DAPPER's by the xB ratio; the relinearisation (3
-or 10 iterations) and the tangent model (this one or forward-mode autograd) change the
-score by 0.01 at most.
+0.457, lag 2 0.400, lag 4 0.385 (seeds 2 and 3: 0.375), against the published 0.46, 0.39
+and 0.37; quick (250 cycles, seed 0): 0.472, 0.410, 0.393.
 """
 
 from __future__ import annotations
@@ -48,13 +45,9 @@ GAUSS_NEWTON_ITERATIONS = 10  # DAPPER's Var4D default (nIter; wtol 0 never stop
 JACOBIAN_STEP = 1e-5
 
 
-def _climatological_sqrt(truth: np.ndarray, xb: float) -> np.ndarray:
-    """(S, n, n) symmetric square roots of ``xb`` times each seed's truth covariance."""
-    roots = []
-    for run in truth:
-        values, vectors = np.linalg.eigh(xb * np.cov(run.T))
-        roots.append((vectors * np.sqrt(values.clip(min=0.0))) @ vectors.T)
-    return np.stack(roots)
+def _background_sqrt(n_trials: int, dim: int, xb: float) -> np.ndarray:
+    """(S, n, n) symmetric square roots of B = ``xb`` I (the published runs' B)."""
+    return np.broadcast_to(np.sqrt(xb) * np.eye(dim), (n_trials, dim, dim))
 
 
 def var4d_twin(
@@ -65,9 +58,9 @@ def var4d_twin(
     twin = simulate_twin(setup, 0, seeds)
     truth, y = twin.truth, twin.y
     params = np.asarray(setup.params, dtype=float)
-    b12 = _climatological_sqrt(truth, xb)
-    r_inv_sqrt = 1.0 / np.sqrt(setup.obs_var)
     n_trials, n_steps, dim = truth.shape
+    b12 = _background_sqrt(n_trials, dim, xb)
+    r_inv_sqrt = 1.0 / np.sqrt(setup.obs_var)
     eye = np.eye(dim)
     offsets = np.concatenate([np.zeros((1, dim)), JACOBIAN_STEP * eye, -JACOBIAN_STEP * eye])
 
