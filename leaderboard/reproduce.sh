@@ -3,7 +3,9 @@
 # conditions and the 6 where its premises hold (N = 30), sandboxed, with the
 # reconstructions saved and every model trained anew (--retrain: the fits are part of the
 # cost, and the shipped checkpoints are checked against what this commit trains); the
-# lambda ablation (N = 5 ID, on the networks just trained); the dynamics cards; then the
+# probabilistic sweep (the PIDM-DP family at K = 8 samples, N = 10); the lambda ablation
+# (N = 5 ID, on the networks just trained); the calibration against published twin
+# experiments (leaderboard/calibration.md); the dynamics cards; then the
 # leaderboard beside the paper's tables and the reproduction report, refusing records made
 # from an uncommitted tree. The methods run as one pool of (method, system) tasks on 2
 # workers, the expensive ones first, so no core idles while any method has a system left
@@ -15,7 +17,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 methods=("$@")
-[ ${#methods[@]} -gt 0 ] || methods=(pidm-dp gru-ode esn csdi pure-ai ddpm-prior 4dvar ienks-aug ienks enks-aug enks enkf-aug enkf cubic-spline linear-interp)
+[ ${#methods[@]} -gt 0 ] || methods=(pidm-dp gru-ode esn csdi sda pure-ai ddpm-prior 4dvar ienks-aug ienks enks-aug enks enkf-aug enkf cubic-spline linear-interp)
 
 # CPU seconds the whole machine has spent busy (user, nice, system, irq, softirq in
 # /proc/stat): the method workers run in sandboxes and pools whose usage bash's `times`
@@ -51,8 +53,15 @@ both() {  # both COMMAND1 COMMAND2: run two single-process commands at once, one
 
 step methods pidm-bench run --method "$(IFS=,; echo "${methods[*]}")" --system all,premise --split all --trials 30 \
   --profile cpu --results leaderboard/results --sandbox --save-reconstructions --workers 2 --quiet --retrain
+# the probabilistic sweep: the PIDM-DP family drawing K = 8 samples per trial, 10 trials per
+# condition, records apart from the leaderboard's (its CRPS, coverage and rank histograms are
+# leaderboard_*_k8)
+step samples pidm-bench run --method pidm-dp,pure-ai,ddpm-prior --system all --split all --trials 10 \
+  --set posterior_samples=8 --profile cpu --results leaderboard/results/probabilistic --sandbox --workers 2 \
+  --quiet
 step ablation pidm-bench ablation --method pidm-dp --lambdas 0,0.5,1,2,5 --system all --split id --trials 5 \
   --profile cpu --results leaderboard/results --out leaderboard --sandbox --workers 2 --quiet
+step calibrate bash benchmarks/calibrate_full.sh leaderboard/calibration.md
 step dynamics pidm-bench dynamics --system all,premise --out leaderboard --workers 2
 step render both \
   'pidm-bench leaderboard --results leaderboard/results --out leaderboard --reference pidm-dp --require-clean' \

@@ -223,3 +223,43 @@ def test_the_publish_step_writes_the_crps_view_beside_the_rmse_one(smoke_records
     names = {p.name for p in write_leaderboard(results, "smoke", tmp_path)}
     assert {"leaderboard.md", "leaderboard_crps.md", "leaderboard_crps_conditions.md"} <= names
     assert "enkf" in (tmp_path / "leaderboard_crps.md").read_text()
+
+
+def test_coverage_page_gives_each_sampling_method_its_coverage_with_a_ci(smoke_records, tmp_path):
+    """The coverage table: one row per sampling method and condition, the mean coverage of
+    the central 50% interval inside its bootstrap CI, the 90% one only from 19 members (enkf
+    has 16 at the smoke profile), no row for a point estimate."""
+    from pidm_bench.render.probabilistic import coverage_rows
+
+    _, records = smoke_records
+    headers, rows = coverage_rows(records)
+    by = {r[0].split()[0]: dict(zip(headers, r, strict=True)) for r in rows}
+    assert set(by) == {"enkf", "csdi"} and any(r[0] == "enkf †" for r in rows)  # the oracle marked
+    enkf = [r for r in records if r["method"] == "enkf"]
+    mean = np.mean([r["metrics"]["coverage_50"] for r in enkf])
+    cell = by["enkf"]["coverage 50% [95% CI]"]
+    value, low, high = (float(x) for x in cell.replace("[", "").replace("]", "").replace(",", "").split())
+    assert value == pytest.approx(mean, abs=5e-4) and low <= value <= high
+    assert by["enkf"]["coverage 90% [95% CI]"] == "—" and by["enkf"]["trials"] == "3"
+    write_probabilistic_tables(records, tmp_path)
+    assert "| enkf " in (tmp_path / "leaderboard_coverage.md").read_text()
+
+
+def test_the_probabilistic_sweep_gets_pages_of_its_own(smoke_records, tmp_path):
+    """Records under results/probabilistic (the K-sample sweep) render as *_k8 pages beside
+    the leaderboard's, which they never enter."""
+    import shutil
+
+    from pidm_bench.render.probabilistic import SWEEP_FOLDER
+    from pidm_bench.render.publish import write_leaderboard
+
+    results, _ = smoke_records
+    copy_dir = tmp_path / "results"
+    shutil.copytree(results, copy_dir)
+    sweep = copy_dir / SWEEP_FOLDER / "smoke" / "csdi"
+    sweep.parent.mkdir(parents=True)
+    shutil.move(copy_dir / "smoke" / "csdi", sweep)
+    names = {p.name for p in write_leaderboard(copy_dir, "smoke", tmp_path / "out")}
+    assert {"leaderboard_crps_k8.md", "leaderboard_coverage_k8.md"} <= names
+    assert "| csdi " in (tmp_path / "out" / "leaderboard_crps_k8.md").read_text()
+    assert "| csdi " not in (tmp_path / "out" / "leaderboard_crps.md").read_text()

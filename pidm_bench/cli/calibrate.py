@@ -56,8 +56,10 @@ def result_rows(results: list[CalibrationResult]) -> list[dict[str, str]]:
 
 
 def calibration_table(results: list[CalibrationResult], quick: bool) -> str:
-    """The Markdown page: a heading line, the table, the sources."""
-    head = f"Calibration against published twin experiments ({'quick, shortened' if quick else 'full'} runs)"
+    """The Markdown page: a heading, the command that made it, the table, the sources."""
+    kind = "quick, shortened" if quick else "full"
+    command = "python -m pidm_bench calibrate --quick" if quick else "bash benchmarks/calibrate_full.sh"
+    head = f"# Calibration against published twin experiments ({kind} runs)\n\nMade by `{command}`."
     sources = "\n".join(f"- {r.case.name}: {r.case.source}" for r in results)
     table = tabulate(result_rows(results), headers="keys", tablefmt="github")
     return f"{head}\n\n{table}\n\nSources:\n\n{sources}\n"

@@ -10,6 +10,7 @@ view. Records written before these scores existed have none: the page says so.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -20,8 +21,18 @@ from pidm_bench.render.formats import MISSING, fmt, mean_std, write_table
 from pidm_bench.render.leaderboard import CONDITIONS, ORACLE_MARK
 from pidm_bench.science.metrics import paper_score
 from pidm_bench.science.probabilistic import ENSEMBLE, POINT
+from pidm_bench.science.statistics import summarise
 from pidm_bench.store.results import latest, records_frame
 
+# the probabilistic sweep's records (K posterior samples of the PIDM-DP family, 10 trials per
+# condition; leaderboard/reproduce.sh), a results folder beside the leaderboard's
+SWEEP_FOLDER = "probabilistic"
+SWEEP_NOTE = (
+    "The probabilistic sweep: pidm-dp, pure-ai and ddpm-prior drawing K = 8 posterior samples per "
+    "trial (posterior_samples = 8; their leaderboard records draw one), the first 10 trials of each "
+    "condition; records apart from the leaderboard's (results/probabilistic), at 8 times the sampling "
+    "cost (see the cost column of leaderboard_cost)."
+)
 NO_SCORES = (
     "No probabilistic scores in these records (they predate them): run the methods again to score CRPS."
 )
@@ -188,6 +199,46 @@ def rank_histogram_rows(records: list[dict]) -> tuple[list[str], list[list[str]]
     return ["method", "system", "S", "rank shares (lowest rank first)"], rows
 
 
+COVERAGE_NOTE = (
+    "Coverage of the central 50% interval of the members, mean over the trials with its 95% BCa "
+    "bootstrap CI: calibrated where the CI holds 0.5, over-confident below it, under-confident above "
+    "(from S >= 3 members; the 90% interval needs S >= 19, so it is shown only where S is that large)."
+)
+
+
+def _coverage_cell(frame: pd.DataFrame, column: str) -> str:
+    s = summarise(frame[column].to_numpy(dtype=float)) if column in frame else summarise(np.array([]))
+    if s.n == 0:
+        return MISSING
+    return f"{s.mean:.3f} [{s.ci_low:.3f}, {s.ci_high:.3f}]"
+
+
+def coverage_rows(records: list[dict]) -> tuple[list[str], list[list[str]]]:
+    """One row per sampling method and condition: its members, trials, the coverage of the
+    central 50% (and, from 19 members, 90%) interval with CIs, and the pooled spread-skill."""
+    frame = latest(records_frame(records))
+    headers = ["method", "condition", "members", "trials", "coverage 50% [95% CI]", "coverage 90% [95% CI]"]
+    headers.append("spread-skill")
+    if frame.empty or "m.crps_kind" not in frame:
+        return headers, []
+    frame = frame[frame["m.crps_kind"] == ENSEMBLE]
+    rows = []
+    for (method, system, split), g in frame.groupby(["method", "system", "split"], sort=True):
+        members = int(g["m.crps_members"].min())
+        rows.append(
+            [
+                _label(method, bool(g["oracle"].fillna(False).any()), ""),
+                f"{system} {split}",
+                _members(g),
+                str(len(g)),
+                _coverage_cell(g, "m.coverage_50"),
+                _coverage_cell(g, "m.coverage_90") if members >= 19 else MISSING,
+                fmt(_pooled_spread_skill(g), 3),
+            ]
+        )
+    return headers, rows
+
+
 def unscored_note(records: list[dict]) -> list[str]:
     """The line naming the methods left off the CRPS view: none of their records carries the
     probabilistic scores (records made before them)."""
@@ -200,41 +251,50 @@ def unscored_note(records: list[dict]) -> list[str]:
     ]
 
 
-def write_probabilistic_tables(records: list[dict], out_dir: Path) -> list[Path]:
-    """leaderboard_crps.{md,tex,html} (methods by CRPS, and the rank histograms) and
-    leaderboard_crps_conditions.{md,tex,html} (every condition); where no record has
-    probabilistic scores, pages that say so."""
+def write_probabilistic_tables(
+    records: list[dict], out_dir: Path, *, suffix: str = "", label: str = "", notes: Sequence[str] = ()
+) -> list[Path]:
+    """leaderboard_crps.{md,tex,html} (methods by CRPS), leaderboard_crps_conditions (every
+    condition), leaderboard_rank_histograms and leaderboard_coverage (coverage with CIs);
+    where no record has probabilistic scores, pages that say so. ``suffix`` and ``label``
+    name another set of records' pages (e.g. the probabilistic sweep's), ``notes`` precede
+    the common ones."""
+    stems = {
+        k: f"leaderboard_{k}{suffix}" for k in ("crps", "crps_conditions", "rank_histograms", "coverage")
+    }
+    titles = {
+        "crps": "pidm-bench CRPS leaderboard",
+        "crps_conditions": "pidm-bench CRPS by condition",
+        "rank_histograms": "pidm-bench rank histograms",
+        "coverage": "pidm-bench coverage and spread",
+    }
+    titles = {k: f"{t}{label}" for k, t in titles.items()}
     stats = probabilistic_stats(records)
     if stats.empty:
         return [
-            *write_table(
-                out_dir, "leaderboard_crps", "pidm-bench CRPS leaderboard", ["method"], [], [NO_SCORES]
-            ),
+            *write_table(out_dir, stems["crps"], titles["crps"], ["method"], [], [*notes, NO_SCORES]),
             *write_table(
                 out_dir,
-                "leaderboard_crps_conditions",
-                "pidm-bench CRPS by condition",
+                stems["crps_conditions"],
+                titles["crps_conditions"],
                 ["method"],
                 [],
-                [NO_SCORES],
+                [*notes, NO_SCORES],
             ),
         ]
-    notes = [*NOTES, *unscored_note(records)]
-    paths = write_table(
-        out_dir, "leaderboard_crps", "pidm-bench CRPS leaderboard", *crps_summary_rows(stats), notes
+    notes = [*notes, *NOTES, *unscored_note(records)]
+    paths = write_table(out_dir, stems["crps"], titles["crps"], *crps_summary_rows(stats), notes)
+    paths += write_table(
+        out_dir, stems["crps_conditions"], titles["crps_conditions"], *crps_condition_rows(stats), notes
     )
     paths += write_table(
         out_dir,
-        "leaderboard_crps_conditions",
-        "pidm-bench CRPS by condition",
-        *crps_condition_rows(stats),
-        notes,
-    )
-    paths += write_table(
-        out_dir,
-        "leaderboard_rank_histograms",
-        "pidm-bench rank histograms",
+        stems["rank_histograms"],
+        titles["rank_histograms"],
         *rank_histogram_rows(records),
         ["Share of entries with r members below the truth, r = 0..S; flat = calibrated, U = over-confident."],
+    )
+    paths += write_table(
+        out_dir, stems["coverage"], titles["coverage"], *coverage_rows(records), [COVERAGE_NOTE, *NOTES[2:]]
     )
     return paths
