@@ -106,7 +106,7 @@ def _claims_data() -> dict:
 
 def test_the_claims_file_loads_and_every_claim_in_it_is_evaluated():
     claims = load_claims().claims
-    assert len(claims) == 37 and len({c.id for c in claims}) == 37
+    assert len(claims) == 39 and len({c.id for c in claims}) == 39
     # every kind of test a claim can name has its evidence function, and each is used
     kinds = {
         get_args(model)[0]
@@ -876,3 +876,44 @@ def test_what_the_learned_prior_adds_over_4dvar():
     )
     hurts = _judge("learned-prior-adds-without-physics", _frame({"pure-ai": _scaled(var, 2.0), "4dvar": var}))
     assert hurts.verdict == g.CONTRADICTED
+
+
+def test_what_the_physics_adds_over_score_based_assimilation():
+    sda = _each(ALL, 1.0)
+    claim = _judge(
+        "physics-adds-over-score-based-assimilation", _frame({"pidm-dp": _scaled(sda, 0.5), "sda": sda})
+    )
+    assert claim.verdict == g.HOLDS and "pidm-dp better on 10" in claim.effect
+    reversed_ = _judge(
+        "physics-adds-over-score-based-assimilation", _frame({"pidm-dp": _scaled(sda, 2.0), "sda": sda})
+    )
+    assert reversed_.verdict == g.CONTRADICTED
+
+
+def _coverage_frame(centre: float, spread: float = 0.03, n: int = 10) -> pd.DataFrame:
+    """The probabilistic sweep's records: pidm-dp's 50% coverage per trial around ``centre``."""
+    rng = np.random.default_rng(0)
+    rows = [
+        {"method": "pidm-dp", "system": s, "split": split, "trial": t, "m.coverage_50": centre + spread * z}
+        for s, split in ALL
+        for t, z in enumerate(rng.standard_normal(n))
+    ]
+    return pd.DataFrame(rows)
+
+
+def test_pidm_dp_coverage_is_judged_against_the_nominal_level_on_the_sweep():
+    """Coverage near 0.5 on every condition holds; well below it (over-confident samples)
+    contradicts, and the effect says so; no sweep leaves the claim untestable."""
+    spec = next(c for c in load_claims().claims if c.id == "pidm-dp-uncertainty-calibrated")
+
+    def judged(samples):
+        return v.judge(spec, v.Inputs(EMPTY, EMPTY, {}, samples=samples))
+
+    calibrated = judged(_coverage_frame(0.5))
+    assert calibrated.verdict == g.HOLDS and "within the margin on 10 of 10" in calibrated.effect
+    narrow = judged(_coverage_frame(0.3))
+    assert narrow.verdict == g.CONTRADICTED and "over-confident on 10" in narrow.effect
+    assert "Lorenz" in narrow.effect and "0.30 [" in narrow.effect
+    wide = judged(_coverage_frame(0.75))
+    assert wide.verdict == g.CONTRADICTED and "under-confident on 10" in wide.effect
+    assert judged(None).verdict == g.UNTESTABLE

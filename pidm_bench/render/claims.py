@@ -159,6 +159,19 @@ class PairedEquivalence(_Conditions):
     margin: float = Field(gt=0, lt=1)
 
 
+class Coverage(_Conditions):
+    """``method``'s central ``level``% interval claimed calibrated: on every condition the
+    mean coverage over the probabilistic sweep's trials (K samples each), as a ratio to the
+    nominal level with its bootstrap CI, within 1 +- ``margin``; a CI that excludes the
+    nominal contradicts (below: over-confident; above: under-confident)."""
+
+    FIELDS: ClassVar[frozenset[str]] = frozenset({"effects", "tally"})
+    kind: Literal["coverage"]
+    method: str
+    level: Literal[50, 90]
+    margin: float = Field(gt=0, lt=1)
+
+
 class SignificantCount(_Conditions):
     """``a`` against each of ``against`` on every condition, Holm over all the tests: at
     least the published ``count`` (a key of the claim's numbers) significantly in ``a``'s
@@ -393,6 +406,7 @@ class EstimatorError(_Test):
 TestSpec = Annotated[
     PairedSuperiority
     | PairedEquivalence
+    | Coverage
     | SignificantCount
     | PublishedFactor
     | UpToFactor

@@ -22,7 +22,8 @@ from pidm_bench.render.leaderboard import CONDITIONS, ORACLE_MARK
 from pidm_bench.science.metrics import paper_score
 from pidm_bench.science.probabilistic import ENSEMBLE, POINT
 from pidm_bench.science.statistics import summarise
-from pidm_bench.store.results import latest, records_frame
+from pidm_bench.store.results import Records, latest, load_records, records_frame
+from pidm_bench.systems import SYSTEM_NAMES
 
 # the probabilistic sweep's records (K posterior samples of the PIDM-DP family, 10 trials per
 # condition; leaderboard/reproduce.sh), a results folder beside the leaderboard's
@@ -33,6 +34,16 @@ SWEEP_NOTE = (
     "condition; records apart from the leaderboard's (results/probabilistic), at 8 times the sampling "
     "cost (see the cost column of leaderboard_cost)."
 )
+
+
+def sweep_records(results_dir: Path, profile: str) -> Records:
+    """The probabilistic sweep's records of the paper's suite (empty where none was run)."""
+    folder = Path(results_dir) / SWEEP_FOLDER
+    if not folder.is_dir():
+        return Records([], [], 0, 0)
+    return load_records(folder, profile).of_systems(SYSTEM_NAMES)
+
+
 NO_SCORES = (
     "No probabilistic scores in these records (they predate them): run the methods again to score CRPS."
 )

@@ -20,7 +20,7 @@ from pidm_bench.render.leaderboard import (
     premise_summary_rows,
     summary_rows,
 )
-from pidm_bench.render.probabilistic import SWEEP_FOLDER, SWEEP_NOTE, write_probabilistic_tables
+from pidm_bench.render.probabilistic import SWEEP_NOTE, sweep_records, write_probabilistic_tables
 from pidm_bench.render.site.build import write_site
 from pidm_bench.store.results import load_records
 from pidm_bench.systems import PREMISE_SYSTEM_NAMES, SYSTEM_NAMES
@@ -101,7 +101,7 @@ def write_leaderboard(
         stats, notes, out_dir=out_dir, reference=reference, premise_notes=premise_notes
     )
     paths += write_probabilistic_tables(paper, out_dir)  # the CRPS view beside the RMSE one
-    sweep = load_records(Path(results_dir) / SWEEP_FOLDER, profile).of_systems(SYSTEM_NAMES)
+    sweep = sweep_records(results_dir, profile)
     if sweep:
         label = ": the probabilistic sweep (K = 8)"
         paths += write_probabilistic_tables(sweep, out_dir, suffix="_k8", label=label, notes=[SWEEP_NOTE])

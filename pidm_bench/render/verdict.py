@@ -31,6 +31,7 @@ from pidm_bench.render.claims import (
     ChaoticCount,
     ClaimSpec,
     CostRatio,
+    Coverage,
     EstimatorError,
     GuidanceHealth,
     Identification,
@@ -223,12 +224,15 @@ def _against_published(
 class Inputs:
     """What the verdict reads: the latest per-trial records, the ablation's and the
     dynamics cards by system. ``published``: the budget check's paper PIDM-DP summaries by
-    condition, used in place of our pidm-dp trials in every RMSE comparison (None: ours)."""
+    condition, used in place of our pidm-dp trials in every RMSE comparison (None: ours).
+    ``samples``: the probabilistic sweep's latest records (K samples per trial; None: no
+    sweep was run)."""
 
     frame: pd.DataFrame
     ablation: pd.DataFrame
     cards: dict[str, DynamicsCard]
     published: dict[tuple[str, str], tuple[float, float, int]] | None = None
+    samples: pd.DataFrame | None = None
 
     def paired(self, a: str, b: str, system: str, split: str) -> Paired | None:
         """``a`` against ``b`` on one condition, from the published summary where asked."""
@@ -325,6 +329,31 @@ def evidence_paired_equivalence(
     results = data.compare(t.a, t.b, t.conditions())
     fields = {"effects": _listed([f"{p.text()}, p = {p.p:.2g}" for p in results]), "tally": _tally(results)}
     return Evidence(len(t.conditions()), tuple(_tie(p, t.margin) for p in results)), fields
+
+
+def evidence_coverage(t: Coverage, spec: ClaimSpec, data: Inputs) -> tuple[Evidence, Fields]:
+    """Coverage of the central ``level``% interval against its nominal value, per condition
+    of the probabilistic sweep: the mean over trials with its BCa CI, both over the nominal
+    (a Band: within 1 +- margin holds, a CI that excludes the nominal contradicts)."""
+    nominal, column = t.level / 100, f"m.coverage_{t.level}"
+    frame = data.samples
+    units: list[Band] = []
+    texts: list[str] = []
+    for system, split in t.conditions():
+        if frame is None or frame.empty or column not in frame:
+            break
+        rows = frame[(frame.method == t.method) & (frame.system == system) & (frame.split == split)]
+        s = summarise(rows[column].to_numpy(dtype=float))
+        if s.n == 0:
+            continue
+        label = f"{_title(system)} {split.upper()}"
+        units.append(Band(label, s.mean / nominal, s.ci_low / nominal, s.ci_high / nominal, t.margin))
+        texts.append(f"{label} {s.mean:.2f} [{s.ci_low:.2f}, {s.ci_high:.2f}]")
+    over = sum(u.high < 1 for u in units)
+    under = sum(u.low > 1 for u in units)
+    tally = f"over-confident on {over}, under-confident on {under}, within the margin on "
+    tally += f"{sum(outcome(u) == SUPPORTS for u in units)} of {len(units)}"
+    return Evidence(len(t.conditions()), tuple(units)), {"effects": _listed(texts), "tally": tally}
 
 
 def _tie(p: Paired, margin: float) -> Band | Contrast:
@@ -891,6 +920,7 @@ def evidence_estimator_error(t: EstimatorError, spec: ClaimSpec, data: Inputs) -
 KINDS: dict[str, Gather] = {
     "paired_superiority": evidence_paired_superiority,
     "paired_equivalence": evidence_paired_equivalence,
+    "coverage": evidence_coverage,
     "significant_count": evidence_significant_count,
     "published_factor": evidence_published_factor,
     "up_to_factor": evidence_up_to_factor,
@@ -967,7 +997,7 @@ def judge(spec: ClaimSpec, data: Inputs, false_premises: tuple[str, ...] = ()) -
     if spec.test.kind in ACCURACY_KINDS and _uses_paper_method(spec) and on_premise_systems:
         budget = NO_PUBLISHED
     elif spec.test.kind in ACCURACY_KINDS and _uses_paper_method(spec) and data.published is None:
-        published = Inputs(data.frame, data.ablation, data.cards, _published_pidm_dp())
+        published = Inputs(data.frame, data.ablation, data.cards, _published_pidm_dp(), data.samples)
         evidence_p, _ = KINDS[spec.test.kind](spec.test, spec, published)
         again = decide(evidence_p, premise=spec.premise, false_premises=false_premises)
         budget = f"{again.label} ({'same' if again.label == decision.label else 'changes'}; {again.rule})"
@@ -985,10 +1015,16 @@ def judge(spec: ClaimSpec, data: Inputs, false_premises: tuple[str, ...] = ()) -
     )
 
 
-def evaluate(frame: pd.DataFrame, ablation: pd.DataFrame, cards: dict[str, DynamicsCard]) -> list[Claim]:
+def evaluate(
+    frame: pd.DataFrame,
+    ablation: pd.DataFrame,
+    cards: dict[str, DynamicsCard],
+    samples: pd.DataFrame | None = None,
+) -> list[Claim]:
     """Every claim of the claims file, in its order (premises are judged first, so the
-    claims that rest on them know whether they hold)."""
-    data = Inputs(frame, ablation, cards)
+    claims that rest on them know whether they hold); ``samples``: the probabilistic
+    sweep's latest records, which the coverage claims read."""
+    data = Inputs(frame, ablation, cards, samples=samples)
     specs = load_claims().claims
     judged: dict[str, Claim] = {}
     for spec in sorted(specs, key=lambda s: not s.premise):
@@ -998,11 +1034,14 @@ def evaluate(frame: pd.DataFrame, ablation: pd.DataFrame, cards: dict[str, Dynam
 
 
 def verdict_rows(
-    frame: pd.DataFrame, ablation: pd.DataFrame, cards: dict[str, DynamicsCard]
+    frame: pd.DataFrame,
+    ablation: pd.DataFrame,
+    cards: dict[str, DynamicsCard],
+    samples: pd.DataFrame | None = None,
 ) -> list[list[str]]:
-    """The verdict table's rows, from the latest per-trial records (``frame``), the ablation's
-    and the dynamics cards."""
-    return [claim.row() for claim in evaluate(frame, ablation, cards)]
+    """The verdict table's rows, from the latest per-trial records (``frame``), the ablation's,
+    the dynamics cards and the probabilistic sweep's records (``samples``)."""
+    return [claim.row() for claim in evaluate(frame, ablation, cards, samples)]
 
 
 def tally(claims: list[Claim]) -> dict[str, int]:

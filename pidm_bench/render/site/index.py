@@ -128,7 +128,8 @@ def write_index_page(inputs: SiteInputs, verdict_frame: pd.DataFrame | None = No
     written: list[Path] = []
     if not inputs.stats.empty:
         cards = load_cards(out)
-        claims = evaluate(inputs.frame if verdict_frame is None else verdict_frame, inputs.ablation, cards)
+        frame = inputs.frame if verdict_frame is None else verdict_frame
+        claims = evaluate(frame, inputs.ablation, cards, inputs.samples)
         test = rank_test(inputs.stats)
         verdict, headline_text = verdict_table(inputs, claims)
         data["headline"] = headline(inputs, claims, test)

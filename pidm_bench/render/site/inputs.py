@@ -23,6 +23,7 @@ import pandas as pd
 from pidm_bench.data.splits import TEST_SPLITS
 from pidm_bench.render.formats import fmt
 from pidm_bench.render.leaderboard import _method_label
+from pidm_bench.render.probabilistic import sweep_records
 from pidm_bench.science.statistics import summarise
 from pidm_bench.store.dynamics_card import card_path, load_card
 from pidm_bench.store.reconstructions import read_reconstructions, reconstructions_dir
@@ -37,7 +38,8 @@ class SiteInputs:
     """The records of one profile and suite (``records``, of the systems ``suite``), their
     latest attempt per trial (``frame``), their per-condition statistics against
     ``reference`` (``stats``), the ablation's latest records (``ablation``), the
-    leaderboard's notes, and where the site is written."""
+    leaderboard's notes, and where the site is written; the probabilistic sweep's latest
+    records (``samples``)."""
 
     results_dir: Path
     profile: str
@@ -50,9 +52,12 @@ class SiteInputs:
     suite: tuple[str, ...] = SYSTEM_NAMES
     frame: pd.DataFrame = field(init=False)
     ablation: pd.DataFrame = field(init=False)
+    # the probabilistic sweep's latest records (empty where it was not run)
+    samples: pd.DataFrame = field(init=False)
 
     def __post_init__(self) -> None:
         self.frame = latest(records_frame(self.records))
+        self.samples = latest(records_frame(sweep_records(self.results_dir, self.profile)))
         folder = self.results_dir / "ablation"
         self.ablation = (
             latest(records_frame(load_records(folder, self.profile))) if folder.is_dir() else pd.DataFrame()
