@@ -36,7 +36,6 @@ def test_the_registry_holds_the_published_cases_each_with_a_source_and_a_band_ar
             if case.published is not None:
                 assert low < case.published < high, case.name
         assert case.run is not None or case.note.startswith("not run"), case.name
-    assert cases["sakov2008-l96/denkf-n40"].run is None  # no DEnKF in the suite
 
 
 def test_cases_are_chosen_by_prefix_and_an_unknown_one_is_named():
@@ -69,11 +68,17 @@ def test_a_case_passes_inside_its_band_fails_outside_or_on_error_and_may_be_not_
 
 
 @pytest.mark.parametrize(
-    "name", ["sakov2008-l96/enkf-n40", "bocquet-sakov2013-l96/ienks-lag4", "bocquet-sakov2013-l96/forcing"]
+    "name",
+    [
+        "sakov2008-l96/enkf-n40",
+        "sakov2008-l96/denkf-n40",
+        "bocquet-sakov2013-l96/ienks-lag4",
+        "bocquet-sakov2013-l96/forcing",
+    ],
 )
 def test_shortened_lorenz96_cases_fall_in_their_bands(name):
-    """Quick runs: EnKF 0.218 (published 0.22), iEnKS lag 4 0.290 (0.31), forcing error
-    0.007 (converged on 8 from the first guess 7)."""
+    """Quick runs: EnKF 0.218 (published 0.22), DEnKF 0.187 (0.18), iEnKS lag 4 0.290
+    (0.31), forcing error 0.007 (converged on 8 from the first guess 7)."""
     result = run_case(calibration_cases()[name], quick=True)
     assert result.passed, result
 
@@ -98,7 +103,8 @@ def test_the_command_prints_and_writes_the_table(tmp_path, capsys):
     forcing = [c.strip() for c in rows["bocquet-sakov2013-l96/forcing"].split("|")[1:-1]]
     assert forcing[7] == "pass" and float(forcing[4]) < 0.1 and forcing[5] == "-"
     denkf = [c.strip() for c in rows["sakov2008-l96/denkf-n40"].split("|")[1:-1]]
-    assert denkf[4:8] == ["-", "0.180", "0.16-0.20", "not run"]
+    assert denkf[5:8] == ["0.180", "0.14-0.23", "pass"] and 0.14 < float(denkf[4]) < 0.23
+    assert page.startswith("# Calibration") and "`python -m pidm_bench calibrate --quick`" in page
     assert "Sources:" in page and "param_estim.py" in page
 
 

@@ -23,6 +23,7 @@ from pidm_bench.methods.enkf import AugmentedEnKF, AugmentedEnKS, EnKF, EnKS
 from pidm_bench.methods.ensemble import (
     Climatology,
     FilterSettings,
+    deterministic_analysis,
     perturbed_obs_analysis,
     rts_gain,
     rts_smooth,
@@ -91,6 +92,30 @@ def test_without_observations_the_filter_is_a_pure_ensemble_forecast():
         ensemble = forecast(ensemble)
     np.testing.assert_array_equal(result.mean_a, result.mean_f)
     assert result.analyses.tolist() == [0, 0]
+
+
+def test_denkf_moves_the_mean_by_the_kalman_update_and_the_anomalies_by_half_the_gain():
+    """Sakov and Oke (2008): mean^a = mean^f + K (y - H mean^f) exactly, and the analysis
+    covariance is the Kalman one, (I - K H) P, plus K H P H^T K^T / 4 (the half gain's
+    second-order term), to rounding."""
+    rng = np.random.default_rng(4)
+    ensemble = rng.normal(size=(2, 15, 4)) * [1.0, 2.0, 0.5, 3.0]
+    y, obs_std = rng.normal(size=(2, 2)), np.array([[0.7, 1.3]] * 2)
+    analysis = deterministic_analysis(ensemble, y, obs_std)
+    for b in range(2):
+        mean, cov = ensemble[b].mean(axis=0), np.cov(ensemble[b], rowvar=False)
+        gain = cov[:, :2] @ np.linalg.inv(cov[:2, :2] + np.diag(obs_std[b] ** 2))
+        np.testing.assert_allclose(analysis[b].mean(axis=0), mean + gain @ (y[b] - mean[:2]), rtol=1e-10)
+        kh = np.zeros((4, 4))
+        kh[:, :2] = gain
+        expected = (np.eye(4) - kh) @ cov + kh @ cov @ kh.T / 4
+        np.testing.assert_allclose(np.cov(analysis[b], rowvar=False), expected, rtol=1e-9, atol=1e-12)
+    inflated = deterministic_analysis(ensemble, y, obs_std, inflation=1.2)
+    np.testing.assert_allclose(
+        inflated - inflated.mean(axis=1, keepdims=True),
+        1.2 * (analysis - analysis.mean(axis=1, keepdims=True)),
+        rtol=1e-10,
+    )
 
 
 def test_analysis_mean_is_the_kalman_update_with_the_sample_covariance():

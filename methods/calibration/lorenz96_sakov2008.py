@@ -20,6 +20,14 @@ def enkf_n40(quick: bool) -> float:
     return run_twin(sakov2008_lorenz96(steps), n_members=40, inflation=1.06, seeds=seeds).analysis
 
 
+def denkf_n40(quick: bool) -> float:
+    """The deterministic EnKF (DEnKF), N = 40, inflation 1.01 (DAPPER's DEnKF tuning)."""
+    steps, seeds = (700, [0]) if quick else (2000, [0, 1])
+    return run_twin(
+        sakov2008_lorenz96(steps), n_members=40, inflation=1.01, seeds=seeds, deterministic=True
+    ).analysis
+
+
 CASES = (
     CalibrationCase(
         name="sakov2008-l96/enkf-n40",
@@ -40,7 +48,7 @@ CASES = (
         published=0.18,
         source=SOURCE + ", EnKF('DEnKF', N=40, infl=1.01)",
         band=(0.16, 0.20),
-        run=None,
-        note="not run: the suite has no deterministic EnKF (DEnKF), only the perturbed-observation one",
+        quick_band=(0.14, 0.23),
+        run=denkf_n40,
     ),
 )

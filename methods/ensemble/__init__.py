@@ -1,9 +1,10 @@
 """Ensemble data assimilation in numpy, batched over trials and members: the stochastic
-(perturbed-observation) EnKF analysis, the cycling filter with divergence handling, the
-ensemble Rauch-Tung-Striebel smoother and the climatological prior. ``methods.enkf`` wraps
-them as benchmark methods; the twin-experiment tests run them directly."""
+(perturbed-observation) and deterministic (DEnKF) EnKF analyses, the cycling filter with
+divergence handling, the ensemble Rauch-Tung-Striebel smoother and the climatological
+prior. ``methods.enkf`` wraps them as benchmark methods; the twin-experiment tests run them
+directly."""
 
-from pidm_bench.methods.ensemble.analysis import perturbed_obs_analysis
+from pidm_bench.methods.ensemble.analysis import deterministic_analysis, perturbed_obs_analysis
 from pidm_bench.methods.ensemble.climatology import Climatology
 from pidm_bench.methods.ensemble.filter import FilterResult, FilterSettings, run_filter
 from pidm_bench.methods.ensemble.smoother import rts_gain, rts_smooth, rts_smooth_members
@@ -12,6 +13,7 @@ __all__ = [
     "Climatology",
     "FilterResult",
     "FilterSettings",
+    "deterministic_analysis",
     "perturbed_obs_analysis",
     "rts_gain",
     "rts_smooth",

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pidm_bench.methods.ensemble.analysis import perturbed_obs_analysis
+from pidm_bench.methods.ensemble.analysis import deterministic_analysis, perturbed_obs_analysis
 from pidm_bench.methods.ensemble.smoother import rts_gain
 
 Forecast = Callable[[np.ndarray], np.ndarray]
@@ -35,6 +35,9 @@ class FilterSettings:
     min_healthy: int = 2
     keep_gains: bool = False
     keep_members: bool = False
+    # the analysis: the stochastic EnKF's perturbed observations, or the DEnKF's
+    # deterministic half-gain anomaly update (calibration against Sakov and Oke 2008)
+    deterministic: bool = False
 
 
 @dataclass
@@ -103,16 +106,16 @@ def run_filter(
             members_f[:, :, k] = ensemble
         observed = np.flatnonzero(mask[:, k] & (lost_at < 0))
         if observed.size:
-            noise = np.stack([rngs[b].standard_normal((n_members, len(seen))) for b in observed])
-            ensemble[observed] = perturbed_obs_analysis(
-                ensemble[observed],
-                y[observed, k][:, seen],
-                obs_std[observed][:, seen],
-                noise,
-                settings.inflation,
-                settings.regularisation,
-                seen,
-            )
+            forecast_obs = (ensemble[observed], y[observed, k][:, seen], obs_std[observed][:, seen])
+            if settings.deterministic:
+                ensemble[observed] = deterministic_analysis(
+                    *forecast_obs, settings.inflation, settings.regularisation, seen
+                )
+            else:
+                noise = np.stack([rngs[b].standard_normal((n_members, len(seen))) for b in observed])
+                ensemble[observed] = perturbed_obs_analysis(
+                    *forecast_obs, noise, settings.inflation, settings.regularisation, seen
+                )
             mean_a[observed, k] = ensemble[observed].sum(axis=1) / n_members
             analyses[observed] += 1
         if members_a is not None:

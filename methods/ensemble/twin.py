@@ -177,9 +177,11 @@ def run_twin(
     seeds: list[int],
     smoother: bool = False,
     damping: float = 1.0,
+    deterministic: bool = False,
 ) -> TwinScores:
     """Run one truth, one observation record and one filter (plus smoother) per seed, all
-    seeds as one batch."""
+    seeds as one batch; ``deterministic``: the DEnKF's analysis instead of perturbed
+    observations."""
     twin = simulate_twin(setup, n_members, seeds)
     params = np.asarray(setup.params)
 
@@ -193,7 +195,7 @@ def run_twin(
         twin.mask,
         np.full(twin.truth.shape[-1], np.sqrt(setup.obs_var)),
         twin.rngs,
-        FilterSettings(inflation=inflation, keep_gains=smoother),
+        FilterSettings(inflation=inflation, keep_gains=smoother, deterministic=deterministic),
     )
     scored = slice(setup.burn_in, None)
     per_step = spatial_rms(result.mean_a, twin.truth)[:, scored]
