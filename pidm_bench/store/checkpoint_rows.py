@@ -18,7 +18,7 @@ from pidm_bench.systems import SYSTEM_NAMES, get_system
 # the official learned methods (and the ensemble filters' climatology), whose cpu-profile
 # models ship: pure-ai and ddpm-prior sample PIDM-DP's network, enks and enkf-aug share
 # the enkf climatology
-OFFICIAL_LEARNED = ("pidm-dp", "csdi", "gru-ode", "esn", "enkf")
+OFFICIAL_LEARNED = ("pidm-dp", "csdi", "gru-ode", "esn", "sda", "enkf")
 
 
 def _method(name: str, system: str, profile: str):
