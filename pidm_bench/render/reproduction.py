@@ -421,14 +421,15 @@ def write_reproduction(
             "the ablation's claims (N = 5) are judged by the CI alone, since no Wilcoxon p can reach "
             f"{ALPHA:g} there.",
             BUDGET_NOTE,
-            "Our pidm-dp, pure-ai, csdi, gru-ode and esn ran at the cpu profile, each tuned by the same "
-            "procedure and budget on validation only (docs/tuning.md); enkf and enks are oracles (given the "
-            "parameters); enkf-aug and enks-aug are not.",
+            "Our pidm-dp, pure-ai, csdi, gru-ode, esn, sda and 4dvar ran at the cpu profile, each tuned "
+            "by the same procedure and budget on validation only (docs/tuning.md); enkf, enks and ienks "
+            "are oracles (given the parameters); enkf-aug, enks-aug and ienks-aug are not.",
         ],
         f"The verdict's {len(claims)} rows: the paper's quantitative and comparative claims, what "
-        "its learned prior adds over 4D-Var, and its claims about stiff and hyperchaotic systems asked "
-        "again on systems where those premises hold, tested on our frozen, paired "
-        "trials. " + tally_text(claims) + ".",
+        "its learned prior adds over 4D-Var, what its physics adds over score-based data assimilation "
+        "(SDA), whether its samples are calibrated (the probabilistic sweep), and its claims about stiff "
+        "and hyperchaotic systems asked again on systems where those premises hold, tested on our "
+        "frozen, paired trials. " + tally_text(claims) + ".",
     )
     sections = [
         verdict,
