@@ -2,8 +2,6 @@
 Jacobians, the science their dynamics certify (chaos, two positive exponents, stiffness) and
 their frozen test files, kept apart from the paper's five."""
 
-from pathlib import Path
-
 import numpy as np
 import pandas as pd
 import pytest
@@ -219,10 +217,9 @@ FROZEN_PAPER_FILES = {
 }
 
 
-def test_run_takes_the_premise_suite_by_name_and_beside_the_papers():
-    spec = run_spec(
-        "linear-interp", "premise", "id", trials=1, profile="smoke", results_dir=Path("/tmp/pidm-suite")
-    )
+def test_run_takes_the_premise_suite_by_name_and_beside_the_papers(tmp_path):
+    # a folder of this test's own: a fixed /tmp path may belong to another user
+    spec = run_spec("linear-interp", "premise", "id", trials=1, profile="smoke", results_dir=tmp_path)
     assert spec.systems == list(PREMISE)
     both = run_spec(
         "linear-interp",
@@ -230,12 +227,12 @@ def test_run_takes_the_premise_suite_by_name_and_beside_the_papers():
         "id",
         trials=1,
         profile="smoke",
-        results_dir=Path("/tmp/pidm-suite"),
+        results_dir=tmp_path,
     )
     assert both.systems == list(ALL_SYSTEM_NAMES)
     assert parse_systems("all,premise") == list(ALL_SYSTEM_NAMES)
     with pytest.raises(BenchError, match="premise"):  # the error names the suites it takes
-        run_spec("linear-interp", "nosuch", "id", profile="smoke", results_dir=Path("/tmp/pidm-suite"))
+        run_spec("linear-interp", "nosuch", "id", profile="smoke", results_dir=tmp_path)
 
 
 @pytest.mark.parametrize("name", PREMISE)
