@@ -44,6 +44,11 @@ def sweep_records(results_dir: Path, profile: str) -> Records:
     return load_records(folder, profile).of_systems(SYSTEM_NAMES)
 
 
+def sweep_frame(results_dir: Path, profile: str) -> pd.DataFrame:
+    """The probabilistic sweep's latest record per trial, as the verdict reads it."""
+    return latest(records_frame(sweep_records(results_dir, profile)))
+
+
 NO_SCORES = (
     "No probabilistic scores in these records (they predate them): run the methods again to score CRPS."
 )
@@ -228,8 +233,15 @@ def coverage_rows(records: list[dict]) -> tuple[list[str], list[list[str]]]:
     """One row per sampling method and condition: its members, trials, the coverage of the
     central 50% (and, from 19 members, 90%) interval with CIs, and the pooled spread-skill."""
     frame = latest(records_frame(records))
-    headers = ["method", "condition", "members", "trials", "coverage 50% [95% CI]", "coverage 90% [95% CI]"]
-    headers.append("spread-skill")
+    headers = [
+        "method",
+        "condition",
+        "members",
+        "trials",
+        "coverage 50% [95% CI]",
+        "coverage 90% [95% CI]",
+        "spread-skill",
+    ]
     if frame.empty or "m.crps_kind" not in frame:
         return headers, []
     frame = frame[frame["m.crps_kind"] == ENSEMBLE]

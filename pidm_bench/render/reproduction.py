@@ -26,7 +26,7 @@ from pidm_bench.render.guidance import HEADERS as GUIDANCE_HEADERS
 from pidm_bench.render.guidance import NOTE as GUIDANCE_NOTE
 from pidm_bench.render.guidance import guidance_rows
 from pidm_bench.render.leaderboard import dirty_note
-from pidm_bench.render.probabilistic import sweep_records
+from pidm_bench.render.probabilistic import sweep_frame
 from pidm_bench.render.verdict import HEADERS as VERDICT_HEADERS
 from pidm_bench.render.verdict import chaotic_trials, evaluate, tally_text
 from pidm_bench.science.statistics import ALPHA, ddof1_std, equivalence_from_summary, summarise
@@ -408,7 +408,7 @@ def write_reproduction(
     stats = condition_stats(records)
     paper = paper_tables()
     cards = load_cards(out_dir)
-    claims = evaluate(frame, ablation, cards, latest(records_frame(sweep_records(results_dir, profile))))
+    claims = evaluate(frame, ablation, cards, sweep_frame(results_dir, profile))
     verdict = Section(
         "verdict",
         "Verdict: what the paper's claims come to on this suite",

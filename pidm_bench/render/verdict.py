@@ -339,9 +339,8 @@ def evidence_coverage(t: Coverage, spec: ClaimSpec, data: Inputs) -> tuple[Evide
     frame = data.samples
     units: list[Band] = []
     texts: list[str] = []
-    for system, split in t.conditions():
-        if frame is None or frame.empty or column not in frame:
-            break
+    scored = frame is not None and not frame.empty and column in frame
+    for system, split in t.conditions() if scored else []:
         rows = frame[(frame.method == t.method) & (frame.system == system) & (frame.split == split)]
         s = summarise(rows[column].to_numpy(dtype=float))
         if s.n == 0:

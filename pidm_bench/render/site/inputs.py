@@ -23,7 +23,7 @@ import pandas as pd
 from pidm_bench.data.splits import TEST_SPLITS
 from pidm_bench.render.formats import fmt
 from pidm_bench.render.leaderboard import _method_label
-from pidm_bench.render.probabilistic import sweep_records
+from pidm_bench.render.probabilistic import sweep_frame
 from pidm_bench.science.statistics import summarise
 from pidm_bench.store.dynamics_card import card_path, load_card
 from pidm_bench.store.reconstructions import read_reconstructions, reconstructions_dir
@@ -52,16 +52,19 @@ class SiteInputs:
     suite: tuple[str, ...] = SYSTEM_NAMES
     frame: pd.DataFrame = field(init=False)
     ablation: pd.DataFrame = field(init=False)
-    # the probabilistic sweep's latest records (empty where it was not run)
-    samples: pd.DataFrame = field(init=False)
 
     def __post_init__(self) -> None:
         self.frame = latest(records_frame(self.records))
-        self.samples = latest(records_frame(sweep_records(self.results_dir, self.profile)))
         folder = self.results_dir / "ablation"
         self.ablation = (
             latest(records_frame(load_records(folder, self.profile))) if folder.is_dir() else pd.DataFrame()
         )
+
+    @cached_property
+    def samples(self) -> pd.DataFrame:
+        """The probabilistic sweep's latest records (empty where it was not run), read only
+        where the verdict is drawn."""
+        return sweep_frame(self.results_dir, self.profile)
 
     @cached_property
     def labels(self) -> dict[str, str]:
