@@ -106,7 +106,7 @@ def _claims_data() -> dict:
 
 def test_the_claims_file_loads_and_every_claim_in_it_is_evaluated():
     claims = load_claims().claims
-    assert len(claims) == 39 and len({c.id for c in claims}) == 39
+    assert len(claims) == 40 and len({c.id for c in claims}) == 40
     # every kind of test a claim can name has its evidence function, and each is used
     kinds = {
         get_args(model)[0]
@@ -899,6 +899,48 @@ def _coverage_frame(centre: float, spread: float = 0.03, n: int = 10) -> pd.Data
         for t, z in enumerate(rng.standard_normal(n))
     ]
     return pd.DataFrame(rows)
+
+
+def _crps_frame(scores: dict[str, float], n: int = 10, failed: tuple[str, ...] = ()) -> pd.DataFrame:
+    """Records with a CRPS per trial around each method's level (``failed``: methods whose
+    every trial failed); enkf is an oracle."""
+    rng = np.random.default_rng(1)
+    rows = [
+        {
+            "method": m,
+            "system": s,
+            "split": split,
+            "trial": t,
+            "status": "failed" if m in failed else "ok",
+            "oracle": m == "enkf",
+            "m.crps_kind": None if m in failed else "ensemble",
+            "m.crps": float("nan") if m in failed else level * float(np.exp(0.1 * rng.standard_normal())),
+        }
+        for m, level in scores.items()
+        for s, split in ALL
+        for t in range(n)
+    ]
+    return pd.DataFrame(rows)
+
+
+def test_best_crps_pits_pidm_dps_samples_against_the_best_method_not_handed_the_truth():
+    """pidm-dp's sweep CRPS against the lowest other non-oracle method on the same trials:
+    the oracle never counts, a failing method scores 999, the leader is named."""
+    spec = next(c for c in load_claims().claims if c.id == "pidm-dp-best-crps")
+
+    def judged(main: dict[str, float], pidm_dp: float, failed: tuple[str, ...] = ()) -> v.Claim:
+        frame = _crps_frame(main, failed=failed)
+        return v.judge(spec, v.Inputs(frame, EMPTY, {}, samples=_crps_frame({"pidm-dp": pidm_dp})))
+
+    # the EnKF (oracle) is better still, yet pidm-dp is below every method without the truth
+    best = judged({"enkf": 0.1, "ienks-aug": 2.0, "linear-interp": 3.0}, 1.0)
+    assert best.verdict == g.HOLDS and "vs ienks-aug" in best.effect and "10 pidm-dp" in best.effect
+    beaten = judged({"enkf": 0.1, "ienks-aug": 0.5, "linear-interp": 3.0}, 1.0)
+    assert beaten.verdict == g.CONTRADICTED and "best on 10 ienks-aug" in beaten.effect
+    # a method whose trials all failed is scored 999, not dropped: it cannot lead
+    failing = judged({"ienks-aug": 2.0, "sda": 0.2}, 1.0, failed=("sda",))
+    assert failing.verdict == g.HOLDS and "sda" not in failing.effect.split("Lowest")[1]
+    assert v.judge(spec, v.Inputs(_crps_frame({"ienks-aug": 2.0}), EMPTY, {})).verdict == g.UNTESTABLE
 
 
 def test_pidm_dp_coverage_is_judged_against_the_nominal_level_on_the_sweep():

@@ -12,7 +12,8 @@ commands is a module that adds its subparsers and holds their ``cmd_*`` handlers
 * ``checkpoints``: ``checkpoints``;
 * ``tune``: ``tune``;
 * ``calibrate``: ``calibrate``;
-* ``scaling``: ``scaling``.
+* ``scaling``: ``scaling``;
+* ``posterior``: ``posterior``.
 
 Imports go one way: this module imports the command modules, they import ``arguments`` and
 the layers below (execution, rendering, the store ...), and no command module names
@@ -26,7 +27,18 @@ import argparse
 import sys
 
 from pidm_bench import __version__
-from pidm_bench.cli import calibrate, checkpoints, data, plugins, render, run, scaling, submission, tune
+from pidm_bench.cli import (
+    calibrate,
+    checkpoints,
+    data,
+    plugins,
+    posterior,
+    render,
+    run,
+    scaling,
+    submission,
+    tune,
+)
 from pidm_bench.cli.arguments import Parser
 from pidm_bench.core.errors import BenchError
 
@@ -52,6 +64,7 @@ SUBCOMMANDS = (
     tune.add_tune,
     calibrate.add_calibrate,
     scaling.add_scaling,
+    posterior.add_posterior,
 )
 
 

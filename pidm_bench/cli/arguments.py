@@ -197,6 +197,11 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
         help="write each trial's reconstruction as Parquet next to the records",
     )
     p.add_argument(
+        "--save-samples",
+        action="store_true",
+        help="write each trial's samples or ensemble members (float32 Parquet) next to the records",
+    )
+    p.add_argument(
         "--retrain", action="store_true", help="fit anew, ignoring cached models and shipped checkpoints"
     )
     p.add_argument(
@@ -241,6 +246,7 @@ def run_options(args: argparse.Namespace) -> dict:
         "retries": args.retries,
         "isolation": isolation(args),
         "save_reconstructions": args.save_reconstructions,
+        "save_samples": args.save_samples,
         "retrain": args.retrain,
     }
 

@@ -143,6 +143,7 @@ def run_spec(
     label: str | None = None,
     progress: bool = True,
     save_reconstructions: bool = False,
+    save_samples: bool = False,
     retrain: bool = False,
 ) -> RunSpec:
     """A validated ``RunSpec``: every argument checked up front, each problem one line."""
@@ -190,6 +191,7 @@ def run_spec(
         isolation=isolation,
         method_class=in_process_class,
         save_reconstructions=save_reconstructions,
+        save_samples=save_samples,
         retrain=retrain,
         datasets_path=str(datasets_dir().resolve()),
         cache_path=str(cache_dir().resolve()),

@@ -34,7 +34,12 @@ from pidm_bench.science.probabilistic import ensemble_scores, point_scores
 from pidm_bench.science.scoring import OutputError, check_output, score_trial
 from pidm_bench.science.truth import mle_truth
 from pidm_bench.store.provenance import base_provenance, config_hash, device_info
-from pidm_bench.store.reconstructions import reconstructions_dir, save_reconstruction
+from pidm_bench.store.reconstructions import (
+    reconstructions_dir,
+    samples_dir,
+    save_reconstruction,
+    save_samples,
+)
 from pidm_bench.store.record_schema import trial_record
 from pidm_bench.store.results import ResultsFile, results_file, trial_key, warn_invalid
 
@@ -247,6 +252,8 @@ class ConditionRun:
                     np.asarray(rec.states)[b],
                     p_hat,
                 )
+            if self.spec.save_samples and rec.samples is not None:
+                save_samples(samples_dir(self.rf.path), i, self.ts.system, np.asarray(rec.samples)[b])
             self.record(i, before + 1, status, per_trial, metrics, diagnostics=diagnostics)
 
     def attempt(self, todo: list[tuple[int, int]]) -> str | None:

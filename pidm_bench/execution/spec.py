@@ -33,7 +33,8 @@ class RunSpec:
     'process' (a worker process per method and system), 'sandbox' (that worker under
     bubblewrap) or 'in-process' (trusted code only; ``method_class`` is then the class
     itself, for one that cannot be imported by name). ``save_reconstructions`` writes each
-    scored trial's reconstruction as Parquet next to the records; ``retrain`` fits anew,
+    scored trial's reconstruction as Parquet next to the records, ``save_samples`` its samples
+    (a probabilistic method's; what the reference-posterior study scores); ``retrain`` fits anew,
     ignoring shipped checkpoints and cached models made before the spec was (``created_at``),
     so variants sharing one network train it once. ``datasets_path`` and ``cache_path``
     travel with the spec to whatever process runs it (a Dask worker has its own
@@ -61,6 +62,7 @@ class RunSpec:
     isolation: Isolation = PROCESS
     method_class: type | None = None
     save_reconstructions: bool = False
+    save_samples: bool = False
     retrain: bool = False
     created_at: float = field(default_factory=time.time)
     datasets_path: str | None = None

@@ -172,6 +172,17 @@ class Coverage(_Conditions):
     margin: float = Field(gt=0, lt=1)
 
 
+class BestCrps(_Conditions):
+    """``method``'s CRPS (its K samples in the probabilistic sweep) the lowest of every
+    method not handed the truth: on each condition, over the sweep's trials, paired against
+    the best of the others there (the runner-up where ``method`` is best itself), Holm over
+    the conditions; the best method of each condition is named."""
+
+    FIELDS: ClassVar[frozenset[str]] = frozenset({"effects", "tally", "best"})
+    kind: Literal["best_crps"]
+    method: str
+
+
 class SignificantCount(_Conditions):
     """``a`` against each of ``against`` on every condition, Holm over all the tests: at
     least the published ``count`` (a key of the claim's numbers) significantly in ``a``'s
@@ -407,6 +418,7 @@ TestSpec = Annotated[
     PairedSuperiority
     | PairedEquivalence
     | Coverage
+    | BestCrps
     | SignificantCount
     | PublishedFactor
     | UpToFactor

@@ -19,7 +19,7 @@ import pandas as pd
 from pidm_bench.core.kinds import FAILED
 from pidm_bench.render.formats import MISSING, fmt, mean_std, write_table
 from pidm_bench.render.leaderboard import CONDITIONS, ORACLE_MARK
-from pidm_bench.science.metrics import paper_score
+from pidm_bench.science.metrics import PAPER_NAN_SCORE, paper_score
 from pidm_bench.science.probabilistic import ENSEMBLE, POINT
 from pidm_bench.science.statistics import summarise
 from pidm_bench.store.results import Records, latest, load_records, records_frame
@@ -65,6 +65,17 @@ NOTES = [
 ]
 
 
+def crps_scores(frame: pd.DataFrame) -> np.ndarray:
+    """Each row's CRPS by the paper's non-finite rule, a failed trial's 999: a failure
+    counts against its method, as in the RMSE view."""
+    return np.array(
+        [
+            PAPER_NAN_SCORE if failed else paper_score(float(c))
+            for failed, c in zip(frame["status"] == FAILED, frame["m.crps"], strict=True)
+        ]
+    )
+
+
 def probabilistic_stats(records: list[dict]) -> pd.DataFrame:
     """One row per method, system and split that has probabilistic scores: the CRPS
     summary (failed and non-finite trials at 999), its rank in the condition, the kind
@@ -79,12 +90,7 @@ def probabilistic_stats(records: list[dict]) -> pd.DataFrame:
         kinds = set(g["m.crps_kind"].dropna())
         if not kinds:
             continue
-        score = np.array(
-            [
-                999.0 if f else paper_score(float(c))
-                for f, c in zip(g["status"] == FAILED, g["m.crps"], strict=True)
-            ]
-        )
+        score = crps_scores(g)
         ensemble = g[g["m.crps_kind"] == ENSEMBLE]
         rows.append(
             {

@@ -23,11 +23,13 @@ from typing import Literal
 import numpy as np
 import pandas as pd
 
+from pidm_bench.core.kinds import FAILED
 from pidm_bench.data.splits import TEST_SPLITS
 from pidm_bench.render.ablation import ablation_label
 from pidm_bench.render.claims import (
     AblationRobustness,
     AblationSuperiority,
+    BestCrps,
     ChaoticCount,
     ClaimSpec,
     CostRatio,
@@ -66,6 +68,7 @@ from pidm_bench.render.grading import (
     decide,
     outcome,
 )
+from pidm_bench.render.probabilistic import crps_scores
 from pidm_bench.science.statistics import (
     ddof1_std,
     equivalence_from_summary,
@@ -353,6 +356,66 @@ def evidence_coverage(t: Coverage, spec: ClaimSpec, data: Inputs) -> tuple[Evide
     tally = f"over-confident on {over}, under-confident on {under}, within the margin on "
     tally += f"{sum(outcome(u) == SUPPORTS for u in units)} of {len(units)}"
     return Evidence(len(t.conditions()), tuple(units)), {"effects": _listed(texts), "tally": tally}
+
+
+CRPS_SCORE = "crps_score"
+
+
+def _crps_frame(frame: pd.DataFrame) -> pd.DataFrame:
+    """The trials with a CRPS (or a failure), non-oracle only, with ``crps_score``
+    (``crps_scores``: a failed trial at 999)."""
+    if frame.empty or "m.crps" not in frame:
+        return frame.iloc[0:0]
+    keep = frame["m.crps_kind"].notna() | (frame["status"] == FAILED)
+    keep &= ~frame["oracle"].fillna(False).astype(bool)
+    scored = frame[keep].copy()
+    scored[CRPS_SCORE] = crps_scores(scored)
+    return scored
+
+
+def evidence_best_crps(t: BestCrps, spec: ClaimSpec, data: Inputs) -> tuple[Evidence, Fields]:
+    """``method``'s K samples against the best other non-oracle method of each condition, by
+    CRPS on the probabilistic sweep's trials (the others' from their leaderboard records of
+    the same trials), Holm over the conditions."""
+    samples = data.samples if data.samples is not None else data.frame.iloc[0:0]
+    scored = _crps_frame(
+        pd.concat([data.frame[data.frame.method != t.method], samples[samples.method == t.method]])
+    )
+    found: list[tuple[str, Paired]] = []
+    best: list[tuple[str, str, float]] = []
+    for system, split in t.conditions():
+        cond = scored[(scored.system == system) & (scored.split == split)]
+        trials = set(cond[cond.method == t.method].trial)
+        if not trials:
+            continue
+        # each method's mean over the sweep's trials, only where it has every one of them
+        means = {
+            m: float(g[CRPS_SCORE].mean())
+            for m, g in cond[cond.trial.isin(trials)].groupby("method")
+            if set(g.trial) >= trials
+        }
+        order = sorted(means, key=means.__getitem__)
+        label = f"{_title(system)} {split.upper()}"
+        best.append((label, order[0], means[order[0]]))
+        rival = next((m for m in order if m != t.method), None)
+        if rival is not None and (p := paired(cond, t.method, rival, system, split, CRPS_SCORE)):
+            found.append((rival, p))
+    results = _adjusted([p for _, p in found])
+    texts = [f"{p.text()} vs {rival}" for (rival, _), p in zip(found, results, strict=True)]
+    leaders = pd.Series([m for _, m, _ in best]).value_counts()
+    fields = {
+        "effects": _listed(texts),
+        "tally": _tally(results),
+        "best": _listed([f"{label}: {m} {v:.3f}" for label, m, v in best])
+        + " (best on "
+        + ", ".join(f"{n} {m}" for m, n in leaders.items())
+        + ")",
+    }
+    units = tuple(
+        Contrast(f"{p.label} vs {rival}", p.ratio, p.low, p.high, p.p, "lower", p.median_shift)
+        for (rival, _), p in zip(found, results, strict=True)
+    )
+    return Evidence(len(t.conditions()), units), fields
 
 
 def _tie(p: Paired, margin: float) -> Band | Contrast:
@@ -920,6 +983,7 @@ KINDS: dict[str, Gather] = {
     "paired_superiority": evidence_paired_superiority,
     "paired_equivalence": evidence_paired_equivalence,
     "coverage": evidence_coverage,
+    "best_crps": evidence_best_crps,
     "significant_count": evidence_significant_count,
     "published_factor": evidence_published_factor,
     "up_to_factor": evidence_up_to_factor,

@@ -6,6 +6,12 @@ Columns: ``trial``, ``step``, ``t``, one column per state channel (the reconstru
 physical units), and ``param_<name>`` (the estimate, constant over the trial) for methods
 that estimate parameters. ``read_reconstructions(folder)`` gives back one frame; plain
 ``pandas.read_parquet(folder)`` reads it too.
+
+With ``--save-samples``, a probabilistic method's samples (ensemble members, posterior
+draws) go to ``<system>-<split>.samples/``, one file per trial with columns ``member``,
+``step`` and one per state channel, in float32 (the reference-posterior study compares
+distributions to about 1e-3 of the state's scale; float32 keeps 1e-7 and halves the
+files); ``read_samples(folder, trial, system)`` gives them back as (S, L, D).
 """
 
 from __future__ import annotations
@@ -37,12 +43,43 @@ def save_reconstruction(
     if params is not None:
         for j, name in enumerate(system.param_names):
             columns[f"param_{name}"] = np.full(len(times), float(params[j]))
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"trial-{trial:04d}.parquet"
+    return _atomic_parquet(pd.DataFrame(columns), folder / f"trial-{trial:04d}.parquet")
+
+
+def samples_dir(results_path: Path) -> Path:
+    """The folder of a condition's saved samples, beside its records file."""
+    return results_path.with_suffix(".samples")
+
+
+def _atomic_parquet(frame: pd.DataFrame, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
-    pd.DataFrame(columns).to_parquet(tmp, index=False)
+    frame.to_parquet(tmp, index=False)
     tmp.replace(path)  # atomic: a killed run leaves no half-written trial
     return path
+
+
+def save_samples(folder: Path, trial: int, system: System, samples: np.ndarray) -> Path:
+    """Write one trial's samples (S, L, D) (its last scored attempt replaces an earlier one)."""
+    n, length, _ = samples.shape
+    columns: dict[str, np.ndarray] = {
+        "member": np.repeat(np.arange(n, dtype=np.int16), length),
+        "step": np.tile(np.arange(length, dtype=np.int16), n),
+    }
+    for c, name in enumerate(system.state_names):
+        columns[name] = np.asarray(samples[:, :, c], dtype=np.float32).ravel()
+    return _atomic_parquet(pd.DataFrame(columns), folder / f"trial-{trial:04d}.parquet")
+
+
+def read_samples(folder: Path, trial: int, system: System) -> np.ndarray | None:
+    """One trial's saved samples (S, L, D) as float64, or None where none were saved."""
+    path = Path(folder) / f"trial-{trial:04d}.parquet"
+    if not path.is_file():
+        return None
+    frame = pd.read_parquet(path).sort_values(["member", "step"])
+    n, length = frame["member"].nunique(), frame["step"].nunique()
+    values = frame[list(system.state_names)].to_numpy(dtype=float)
+    return values.reshape(n, length, len(system.state_names))
 
 
 def read_reconstructions(folder: Path) -> pd.DataFrame:

@@ -1,0 +1,183 @@
+"""The reference-posterior study: every method's samples on a subset of Lorenz-63 test
+trials scored by their energy distance to the exact posterior
+(``pidm_bench.science.reference_posterior``).
+
+The methods' samples come from a run that saved them (``pidm-bench run --save-samples``),
+a point method's reconstruction from ``--save-reconstructions``: a point estimate is a
+one-member sample, and the distance says how far it is from the posterior as a whole. The
+references are computed here, from the frozen truth and observations (the judge's
+side: no method sees them), and cached by trial, proposal count and seed.
+
+Trials: the first ``trials`` of each split whose own Lyapunov spectrum (the frozen regimes
+table) is not chaotic; the posterior of a chaotic 1000-step trajectory is narrower than
+float64 can resolve (the science module's docstring). Two references per trial from two
+seeds: their distance is the study's floor (how well the reference itself has converged).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+
+from pidm_bench.data.api import load_test_set
+from pidm_bench.data.paths import cache_dir
+from pidm_bench.data.regimes import regime_of
+from pidm_bench.data.store import TestSet
+from pidm_bench.render.posterior import MethodDistance, ReferenceSummary
+from pidm_bench.science.reference_posterior import (
+    Observations,
+    ReferencePosterior,
+    energy_distance,
+    forward,
+    posterior_mode,
+    reference_posterior,
+)
+from pidm_bench.store.reconstructions import (
+    read_reconstructions,
+    read_samples,
+    reconstructions_dir,
+    samples_dir,
+)
+from pidm_bench.store.results import results_file
+
+SYSTEM = "lorenz63"
+CHAOTIC = ("chaotic", "hyperchaotic")
+SUBSTEPS = 4
+# the effective sample size a reference needs to score methods against (below it the
+# trial is listed, not scored: its own floor says how far from converged it is)
+MIN_ESS = 100
+
+
+def observations_of(ts: TestSet, trial: int) -> Observations:
+    """What the reference conditions on: trial ``trial``'s observations (NaN elsewhere),
+    its noise std in physical units and its split's prior box on the parameters."""
+    seen = ts.mask[trial][:, None] & np.isfinite(ts.y[trial])
+    return Observations(
+        y=np.where(seen, ts.y[trial], np.nan),
+        noise_std=ts.noise_std_norm * ts.normalisation.state_scale,
+        dt=float(ts.times[1] - ts.times[0]),
+        ranges=ts.system.ranges(ts.split),
+    )
+
+
+def study_trials(split: str, trials: int) -> list[int]:
+    """The first ``trials`` trials of ``split`` that are not chaotic by their spectrum."""
+    return [i for i in range(trials) if regime_of(SYSTEM, split, i) not in CHAOTIC]
+
+
+def _cached_reference(ts: TestSet, trial: int, proposals: int, draws: int, seed: int) -> ReferencePosterior:
+    """The reference of one trial for one seed, from the cache where it was drawn before."""
+    key = hashlib.sha256(
+        json.dumps([ts.sha256, trial, proposals, draws, seed, SUBSTEPS]).encode()
+    ).hexdigest()
+    path = cache_dir() / "reference-posterior" / f"{SYSTEM}-{ts.split}-{trial:04d}-{key[:16]}.npz"
+    if path.is_file():
+        data = np.load(path)
+        return ReferencePosterior(
+            data["states"],
+            data["params"],
+            data["mode"],
+            data["laplace_cov"],
+            float(data["ess"]),
+            proposals,
+            int(data["rounds"]),
+        )
+    mode, cov = _mode(ts.split, trial)
+    ref = reference_posterior(
+        ts.system,
+        observations_of(ts, trial),
+        mode=mode,
+        cov=cov,
+        proposals=proposals,
+        draws=draws,
+        seed=seed,
+        substeps=SUBSTEPS,
+    )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.npz")
+    # float32 trajectories: the distances are read to 1e-3 of the state's scale
+    np.savez(
+        tmp,
+        **{k: v for k, v in asdict(ref).items() if k != "proposals"}
+        | {"states": ref.states.astype(np.float32)},
+    )
+    tmp.replace(path)
+    return ref
+
+
+@cache
+def _mode(split: str, trial: int) -> tuple[np.ndarray, np.ndarray]:
+    """The mode and Laplace covariance of one trial, searched once for both seeds, from the
+    truth (the judge's side: the truth lies in the posterior's typical set)."""
+    ts = load_test_set(SYSTEM, split)
+    truth = np.concatenate([ts.states[trial][0], ts.params[trial]])
+    return posterior_mode(ts.system, observations_of(ts, trial), start=truth, substeps=SUBSTEPS)
+
+
+def _method_draws(
+    results_dir: Path, profile: str, method: str, split: str, trial: int, ts: TestSet
+) -> np.ndarray | None:
+    """A method's samples (S, L, D) for one trial, or its point reconstruction as one
+    member, or None where the run saved neither (or the trial failed)."""
+    records = results_file(results_dir, profile, method, SYSTEM, split)
+    samples = read_samples(samples_dir(records), trial, ts.system)
+    if samples is not None:
+        return samples
+    frame = read_reconstructions(reconstructions_dir(records))
+    if frame.empty or trial not in set(frame["trial"]):
+        return None
+    rows = frame[frame["trial"] == trial].sort_values("step")
+    return rows[list(ts.system.state_names)].to_numpy(dtype=float)[None]
+
+
+def run_study(
+    results_dir: Path, *, profile: str, trials: int, proposals: int, draws: int, seed: int = 0
+) -> tuple[list[ReferenceSummary], list[MethodDistance]]:
+    """The references of the study's trials and every method's distance to them; a
+    method is any folder under ``results_dir/profile`` with saved samples or
+    reconstructions for them."""
+    methods = sorted(p.name for p in (Path(results_dir) / profile).iterdir() if p.is_dir())
+    summaries: list[ReferenceSummary] = []
+    distances: list[MethodDistance] = []
+    for split in ("id", "ood"):
+        ts = load_test_set(SYSTEM, split)
+        for trial in study_trials(split, trials):
+            ref = _cached_reference(ts, trial, proposals, draws, seed)
+            again = _cached_reference(ts, trial, proposals, draws, seed + 1)
+            at_truth = forward(
+                ts.system,
+                ts.states[trial][None, 0],
+                ts.params[trial][None],
+                steps=ts.states.shape[1],
+                dt=float(ts.times[1] - ts.times[0]),
+                substeps=SUBSTEPS,
+            )[0]
+            summaries.append(
+                ReferenceSummary(
+                    split=split,
+                    trial=trial,
+                    regime=regime_of(SYSTEM, split, trial),
+                    ess=ref.ess,
+                    proposals=proposals,
+                    rounds=ref.rounds,
+                    converged=min(ref.ess, again.ess) >= MIN_ESS,
+                    floor=energy_distance(ref.states, again.states),
+                    spread=float(np.mean(ref.states.std(axis=0, ddof=1))),
+                    forward_error=float(np.max(np.abs(at_truth - ts.states[trial]))),
+                    posterior_mean_point=energy_distance(ref.states.mean(axis=0)[None], ref.states),
+                )
+            )
+            if not summaries[-1].converged:
+                continue
+            for method in methods:
+                found = _method_draws(results_dir, profile, method, split, trial, ts)
+                if found is None:
+                    continue
+                distance = energy_distance(found, ref.states) if np.isfinite(found).all() else float("nan")
+                distances.append(MethodDistance(method, split, trial, len(found), distance))
+    return summaries, distances
