@@ -14,6 +14,7 @@ from scipy.integrate import solve_ivp
 from pidm_bench.data.api import load_test_set
 from pidm_bench.data.paths import datasets_dir
 from pidm_bench.data.protocols import GRIDS, get_protocol
+from pidm_bench.render.grid import _significance
 from pidm_bench.store.results import load_records
 from pidm_bench.systems import get_system
 
@@ -173,3 +174,10 @@ def test_the_wins_table_counts_only_methods_not_handed_the_truth():
     assert "a" not in by_method
     learned = wins_section(table.reset_index(), "best_learned").rows
     assert [row[0] for row in learned] == ["c"] and learned[0][1] == "2 / 2"  # c is the only learned one
+
+
+def test_the_best_against_second_p_value_never_prints_a_bare_0_or_1():
+    assert _significance(1.0) == "not significant (p > 0.999)"
+    assert _significance(1e-6) == "p < 0.001"
+    assert _significance(0.0123) == "p = 0.012"
+    assert _significance(0.4) == "not significant (p = 0.400)"

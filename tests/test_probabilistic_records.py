@@ -194,24 +194,32 @@ def test_crps_pages_say_when_records_have_no_probabilistic_scores(smoke_records,
         assert (tmp_path / f"{stem}.html").exists()
 
 
-def test_official_records_without_the_scores_are_named_and_the_page_says_so(tmp_path):
+def test_every_official_method_is_scored_and_records_without_the_scores_are_named(tmp_path):
     from pathlib import Path
 
     from pidm_bench.systems import SYSTEM_NAMES
 
     official = Path(__file__).resolve().parents[1] / "leaderboard" / "results"
     records = load_records(official, "cpu").of_systems(SYSTEM_NAMES)  # the paper's suite, as published
-    scored = {r["method"] for r in records if "crps_kind" in (r.get("metrics") or {})}
-    unscored = sorted({r["method"] for r in records} - scored)
-    assert records and unscored  # most official records were made before the scores
+    methods = sorted({r["method"] for r in records})
+    # the official rerun scored every trial of every method
+    assert records and all(
+        "crps_kind" in (r.get("metrics") or {}) for r in records if r["status"] != "failed"
+    )
     write_probabilistic_tables(records, tmp_path)
     page = (tmp_path / "leaderboard_crps.md").read_text()
-    if scored:  # the methods recorded since are shown, the others named as left off
-        assert all(f"| {m}" in page for m in scored) and ", ".join(unscored) in page
-    else:
-        assert NO_SCORES in page
+    assert all(f"| {m}" in page for m in methods) and "Not shown" not in page
+    # records made before the scores (here: two methods' scores taken away) are named as left off
+    older = ("enkf", "linear-interp")
+    mixed = copy.deepcopy([r for r in records if r["method"] in (*older, "ienks-aug")])
+    for r in mixed:
+        if r["method"] in older:
+            r["metrics"] = {k: v for k, v in r["metrics"].items() if not k.startswith(("crps", "coverage"))}
+    write_probabilistic_tables(mixed, tmp_path / "mixed")
+    page = (tmp_path / "mixed" / "leaderboard_crps.md").read_text()
+    assert "| ienks-aug" in page and ", ".join(older) in page and "| enkf " not in page
     # records without any scores: the page says so instead of failing
-    old = [r for r in records if r["method"] in unscored]
+    old = [r for r in mixed if r["method"] in older]
     write_probabilistic_tables(old, tmp_path / "old")
     assert NO_SCORES in (tmp_path / "old" / "leaderboard_crps.md").read_text()
 

@@ -63,6 +63,8 @@ NAV = (
     ("index.html", "Home"),
     ("leaderboard.html", "Leaderboard"),
     ("leaderboard_conditions.html", "By condition"),
+    ("leaderboard_crps.html", "Uncertainty (CRPS)"),
+    ("posterior_reference.html", "Posterior distance"),
     ("leaderboard_cost.html", "Cost"),
     ("leaderboard_premise.html", "Premises true"),
     ("reproduction.html", "Paper vs ours"),
@@ -78,6 +80,13 @@ def fmt(value: Any, digits: int = 4) -> str:
     if isinstance(value, float):
         return f"{value:.{digits}f}"
     return str(value)
+
+
+def p_text(p: float) -> str:
+    """A p-value as printed: never a bare 0 or 1."""
+    if not math.isfinite(p):
+        return MISSING
+    return "< 0.001" if p < 0.001 else "> 0.999" if p > 0.999 else f"{p:.3f}"
 
 
 def mean_std(mean: float, std: float, digits: int = 4) -> str:

@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from pidm_bench.data.protocols import GRID_TRIALS, GRIDS, get_protocol
-from pidm_bench.render.formats import MISSING, Section, mean_std, write_document
+from pidm_bench.render.formats import MISSING, Section, mean_std, p_text, write_document
 from pidm_bench.science.statistics import ALPHA, wilcoxon_paired
 from pidm_bench.store.results import SCORE, latest, load_records, records_frame
 from pidm_bench.systems import ALL_SYSTEM_NAMES, SYSTEM_NAMES, get_system
@@ -111,7 +111,10 @@ def winners(frame: pd.DataFrame) -> pd.DataFrame:
 
 
 def _significance(p: float) -> str:
-    return f"p = {p:.3g}" if np.isfinite(p) and p < ALPHA else f"not significant (p = {p:.2g})"
+    """The best-vs-second test as a cell: "p = 0.012", "not significant (p > 0.999)"."""
+    text = p_text(p)
+    phrase = f"p {text}" if text[0] in "<>" else f"p = {text}"
+    return phrase if np.isfinite(p) and p < ALPHA else f"not significant ({phrase})"
 
 
 def winners_section(frame: pd.DataFrame, table: pd.DataFrame) -> Section:

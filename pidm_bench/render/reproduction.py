@@ -20,7 +20,7 @@ from scipy import stats as sps
 
 from pidm_bench.render.aggregate import BEATS, BELOW, TIES, condition_row, condition_stats
 from pidm_bench.render.claims import load_claims, paper_tables
-from pidm_bench.render.formats import MISSING, PAPER_METHOD, Section, fmt, write_document
+from pidm_bench.render.formats import MISSING, PAPER_METHOD, Section, fmt, p_text, write_document
 from pidm_bench.render.grading import rule_notes
 from pidm_bench.render.guidance import HEADERS as GUIDANCE_HEADERS
 from pidm_bench.render.guidance import NOTE as GUIDANCE_NOTE
@@ -95,13 +95,6 @@ def agreement_label(equivalent: bool, low: float, high: float) -> str:
     if equivalent:
         return CLOSE if excludes_one else AGREES
     return DIFFERS if excludes_one else CANNOT_TELL
-
-
-def p_text(p: float) -> str:
-    """A p-value as printed: never a bare 0 or 1."""
-    if not np.isfinite(p):
-        return MISSING
-    return "< 0.001" if p < 0.001 else "> 0.999" if p > 0.999 else f"{p:.3f}"
 
 
 def agreement(ours: pd.Series | None, mean: float, std: float, n: int) -> tuple[str, str, str]:

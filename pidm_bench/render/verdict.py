@@ -365,7 +365,7 @@ def _crps_frame(frame: pd.DataFrame) -> pd.DataFrame:
     """The trials with a CRPS (or a failure), non-oracle only, with ``crps_score``
     (``crps_scores``: a failed trial at 999)."""
     if frame.empty or "m.crps" not in frame:
-        return frame.iloc[0:0]
+        return pd.DataFrame(columns=["method", "system", "split", "trial", CRPS_SCORE])
     keep = frame["m.crps_kind"].notna() | (frame["status"] == FAILED)
     keep &= ~frame["oracle"].fillna(False).astype(bool)
     scored = frame[keep].copy()
@@ -377,10 +377,14 @@ def evidence_best_crps(t: BestCrps, spec: ClaimSpec, data: Inputs) -> tuple[Evid
     """``method``'s K samples against the best other non-oracle method of each condition, by
     CRPS on the probabilistic sweep's trials (the others' from their leaderboard records of
     the same trials), Holm over the conditions."""
-    samples = data.samples if data.samples is not None else data.frame.iloc[0:0]
-    scored = _crps_frame(
-        pd.concat([data.frame[data.frame.method != t.method], samples[samples.method == t.method]])
-    )
+    # the others' leaderboard records, and the method's own from the sweep (either may be
+    # empty, without columns, where nothing was run)
+    parts = [
+        frame[(frame.method == t.method) == own]
+        for frame, own in ((data.frame, False), (data.samples, True))
+        if frame is not None and "method" in frame
+    ]
+    scored = _crps_frame(pd.concat(parts)) if parts else pd.DataFrame()
     found: list[tuple[str, Paired]] = []
     best: list[tuple[str, str, float]] = []
     for system, split in t.conditions():

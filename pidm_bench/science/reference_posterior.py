@@ -146,6 +146,7 @@ def _weighted_draws(
     system: System,
     obs: Observations,
     proposal: Any,
+    *,
     proposals: int,
     rng: np.random.Generator,
     chunk: int,
@@ -195,7 +196,9 @@ def reference_posterior(
     loc, shape = mode, PROPOSAL_SCALE**2 * cov
     for round_ in range(1, rounds + 1):
         proposal = stats.multivariate_t(loc=loc, shape=shape, df=T_DEGREES_OF_FREEDOM, allow_singular=True)
-        points, w = _weighted_draws(system, obs, proposal, proposals, rng, chunk, substeps)
+        points, w = _weighted_draws(
+            system, obs, proposal, proposals=proposals, rng=rng, chunk=chunk, substeps=substeps
+        )
         ess = float(1.0 / np.sum(w * w))
         if ess >= ADAPT_BELOW * proposals or round_ == rounds:
             break
