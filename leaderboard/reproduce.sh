@@ -4,7 +4,7 @@
 # reconstructions saved and every model trained anew (--retrain: the fits are part of the
 # cost, and the shipped checkpoints are checked against what this commit trains); the
 # probabilistic sweep (the PIDM-DP family at K = 8 samples, N = 10); the reference-posterior
-# study on Lorenz-63; the lambda ablation (N = 5 ID, on the networks just trained); the
+# study on Lorenz-63 and Rossler; the lambda ablation (N = 5 ID, on the networks just trained); the
 # calibration against published twin experiments (leaderboard/calibration.md); the
 # dynamics cards; then the
 # leaderboard beside the paper's tables and the reproduction report, refusing records made
@@ -60,10 +60,10 @@ step methods pidm-bench run --method "$(IFS=,; echo "${methods[*]}")" --system a
 step samples pidm-bench run --method pidm-dp,pure-ai,ddpm-prior --system all --split all --trials 10 \
   --set posterior_samples=8 --profile cpu --results leaderboard/results/probabilistic --sandbox --workers 2 \
   --quiet
-# the reference-posterior study: every method on the first 10 Lorenz-63 trials of each split
-# with its samples saved (the PIDM-DP family at K = 8), scored against the exact posterior of
-# the trials that are not chaotic (leaderboard/posterior_reference.md)
-step posterior bash -c 'common="--system lorenz63 --split all --trials 10 --profile cpu --sandbox --workers 2 --quiet
+# the reference-posterior study: every method on the first 10 Lorenz-63 and Rossler trials of
+# each split with its samples saved (the PIDM-DP family at K = 8), scored against the exact
+# posterior where float64 resolves it (leaderboard/posterior_reference.md)
+step posterior bash -c 'common="--system lorenz63,rossler --split all --trials 10 --profile cpu --sandbox --workers 2 --quiet
     --results leaderboard/results/posterior --save-samples --save-reconstructions"
   pidm-bench run --method pidm-dp,pure-ai,ddpm-prior --set posterior_samples=8 $common \
   && pidm-bench run --method "sda,csdi,gru-ode,esn,4dvar,ienks-aug,ienks,enks-aug,enks,enkf-aug,enkf,cubic-spline,linear-interp" $common \

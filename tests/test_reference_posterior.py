@@ -13,6 +13,7 @@ import pytest
 import pidm_bench
 from pidm_bench.cli import main
 from pidm_bench.data.api import load_test_set
+from pidm_bench.data.regimes import load_regimes
 from pidm_bench.execution import posterior_study
 from pidm_bench.science.reference_posterior import (
     Observations,
@@ -85,7 +86,7 @@ def test_the_energy_distance_is_zero_between_draws_of_one_law_and_exact_for_poin
 
 def test_the_lorenz63_reference_holds_its_truth_and_its_forward_map_is_the_data_solvers():
     ts = load_test_set("lorenz63", "ood")
-    trial = posterior_study.study_trials("ood", 1)[0]
+    trial = posterior_study.study_trials("lorenz63", "ood", 1)[0]
     at_truth = forward(
         ts.system, ts.states[trial][None, 0], ts.params[trial][None], steps=1000, dt=0.05, substeps=4
     )[0]
@@ -99,6 +100,18 @@ def test_the_lorenz63_reference_holds_its_truth_and_its_forward_map_is_the_data_
     assert np.all((ts.params[trial] >= low) & (ts.params[trial] <= high))
     # the posterior's draws are nearer the truth than the observations' noise
     assert np.sqrt(np.mean((ref.states.mean(axis=0) - ts.states[trial]) ** 2)) < float(obs.noise_std.min())
+
+
+def test_the_study_keeps_the_trials_float64_can_resolve():
+    """Every Rossler trial (lambda_1 <= 0.1), no chaotic Lorenz-63 one (lambda_1 ~ 1 over 50
+    time units: about 22 powers of ten), every Lorenz-63 fixed point."""
+    chosen = posterior_study.study_trials("lorenz63", "id", 10)
+    regimes = load_regimes()
+    assert chosen and all(regimes[("lorenz63", "id", i)].label != "chaotic" for i in chosen)
+    chaotic = [i for i in range(10) if regimes[("lorenz63", "id", i)].label == "chaotic"]
+    ts = load_test_set("lorenz63", "id")
+    assert chaotic and all(posterior_study.stretch_decades("lorenz63", "id", i, ts) > 15 for i in chaotic)
+    assert posterior_study.study_trials("rossler", "id", 10) == list(range(10))
 
 
 def test_the_study_scores_saved_samples_and_points_and_says_where_they_are_missing(tmp_path):
@@ -121,6 +134,7 @@ def test_the_study_scores_saved_samples_and_points_and_says_where_they_are_missi
     out = tmp_path / "out"
     code = main(
         ["posterior", "--results", str(results), "--profile", "smoke", "--out", str(out), "--trials", "1"]
+        + ["--system", "lorenz63"]
         + ["--proposals", "2048", "--draws", "200"]
     )
     assert code == 0

@@ -1,5 +1,5 @@
-"""The reference-posterior study: every method's samples on a subset of Lorenz-63 test
-trials scored by their energy distance to the exact posterior
+"""The reference-posterior study: every method's samples on a subset of the Lorenz-63 and
+Rossler test trials scored by their energy distance to the exact posterior
 (``pidm_bench.science.reference_posterior``).
 
 The methods' samples come from a run that saved them (``pidm-bench run --save-samples``),
@@ -8,10 +8,14 @@ one-member sample, and the distance says how far it is from the posterior as a w
 references are computed here, from the frozen truth and observations (the judge's
 side: no method sees them), and cached by trial, proposal count and seed.
 
-Trials: the first ``trials`` of each split whose own Lyapunov spectrum (the frozen regimes
-table) is not chaotic; the posterior of a chaotic 1000-step trajectory is narrower than
-float64 can resolve (the science module's docstring). Two references per trial from two
-seeds: their distance is the study's floor (how well the reference itself has converged).
+Trials: the first ``trials`` of each split on which the forward map stretches errors by at
+most ``MAX_STRETCH_DECADES`` powers of ten, exp(lambda_1 t_L) by the trial's own largest
+Lyapunov exponent (the frozen regimes table): half of float64's 16 digits, so the
+posterior's width in x0 stays resolvable. That keeps every Rossler trial (lambda_1 <= 0.1:
+at most 2 decades over t_L = 50) and the Lorenz-63 trials that are not chaotic (a chaotic one,
+lambda_1 ~ 1, stretches by 22 decades: its posterior is narrower than float64 resolves; the
+science module's docstring). Two references per trial from two seeds: their distance is
+the study's floor (how well the reference itself has converged).
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ import numpy as np
 
 from pidm_bench.data.api import load_test_set
 from pidm_bench.data.paths import cache_dir
-from pidm_bench.data.regimes import regime_of
+from pidm_bench.data.regimes import load_regimes
 from pidm_bench.data.store import TestSet
 from pidm_bench.render.posterior import MethodDistance, ReferenceSummary
 from pidm_bench.science.reference_posterior import (
@@ -45,8 +49,8 @@ from pidm_bench.store.reconstructions import (
 )
 from pidm_bench.store.results import results_file
 
-SYSTEM = "lorenz63"
-CHAOTIC = ("chaotic", "hyperchaotic")
+SYSTEMS = ("lorenz63", "rossler")
+MAX_STRETCH_DECADES = 8.0
 SUBSTEPS = 4
 # the effective sample size a reference needs to score methods against (below it the
 # trial is listed, not scored: its own floor says how far from converged it is)
@@ -65,9 +69,19 @@ def observations_of(ts: TestSet, trial: int) -> Observations:
     )
 
 
-def study_trials(split: str, trials: int) -> list[int]:
-    """The first ``trials`` trials of ``split`` that are not chaotic by their spectrum."""
-    return [i for i in range(trials) if regime_of(SYSTEM, split, i) not in CHAOTIC]
+def stretch_decades(system: str, split: str, trial: int, ts: TestSet) -> float:
+    """log10 of exp(lambda_1 t_L): how many powers of ten the trial's flow stretches an error
+    in x0 over its whole window (0 where it contracts)."""
+    row = load_regimes()[(system, split, trial)]
+    span = float(ts.times[-1] - ts.times[0])
+    return max(float(row.exponents[0]), 0.0) * span / float(np.log(10.0))
+
+
+def study_trials(system: str, split: str, trials: int) -> list[int]:
+    """The first ``trials`` trials of ``split`` whose flow stretches by at most
+    ``MAX_STRETCH_DECADES`` powers of ten."""
+    ts = load_test_set(system, split)
+    return [i for i in range(trials) if stretch_decades(system, split, i, ts) <= MAX_STRETCH_DECADES]
 
 
 def _cached_reference(ts: TestSet, trial: int, proposals: int, draws: int, seed: int) -> ReferencePosterior:
@@ -75,7 +89,8 @@ def _cached_reference(ts: TestSet, trial: int, proposals: int, draws: int, seed:
     key = hashlib.sha256(
         json.dumps([ts.sha256, trial, proposals, draws, seed, SUBSTEPS]).encode()
     ).hexdigest()
-    path = cache_dir() / "reference-posterior" / f"{SYSTEM}-{ts.split}-{trial:04d}-{key[:16]}.npz"
+    name = ts.system.name
+    path = cache_dir() / "reference-posterior" / f"{name}-{ts.split}-{trial:04d}-{key[:16]}.npz"
     if path.is_file():
         data = np.load(path)
         return ReferencePosterior(
@@ -87,7 +102,7 @@ def _cached_reference(ts: TestSet, trial: int, proposals: int, draws: int, seed:
             proposals,
             int(data["rounds"]),
         )
-    mode, cov = _mode(ts.split, trial)
+    mode, cov = _mode(name, ts.split, trial)
     ref = reference_posterior(
         ts.system,
         observations_of(ts, trial),
@@ -111,20 +126,18 @@ def _cached_reference(ts: TestSet, trial: int, proposals: int, draws: int, seed:
 
 
 @cache
-def _mode(split: str, trial: int) -> tuple[np.ndarray, np.ndarray]:
+def _mode(system: str, split: str, trial: int) -> tuple[np.ndarray, np.ndarray]:
     """The mode and Laplace covariance of one trial, searched once for both seeds, from the
     truth (the judge's side: the truth lies in the posterior's typical set)."""
-    ts = load_test_set(SYSTEM, split)
+    ts = load_test_set(system, split)
     truth = np.concatenate([ts.states[trial][0], ts.params[trial]])
     return posterior_mode(ts.system, observations_of(ts, trial), start=truth, substeps=SUBSTEPS)
 
 
-def _method_draws(
-    results_dir: Path, profile: str, method: str, split: str, trial: int, ts: TestSet
-) -> np.ndarray | None:
-    """A method's samples (S, L, D) for one trial, or its point reconstruction as one
-    member, or None where the run saved neither (or the trial failed)."""
-    records = results_file(results_dir, profile, method, SYSTEM, split)
+def _method_draws(results_dir: Path, profile: str, method: str, trial: int, ts: TestSet) -> np.ndarray | None:
+    """A method's samples (S, L, D) for one trial of ``ts``, or its point reconstruction as
+    one member, or None where the run saved neither (or the trial failed)."""
+    records = results_file(results_dir, profile, method, ts.system.name, ts.split)
     samples = read_samples(samples_dir(records), trial, ts.system)
     if samples is not None:
         return samples
@@ -136,7 +149,14 @@ def _method_draws(
 
 
 def run_study(
-    results_dir: Path, *, profile: str, trials: int, proposals: int, draws: int, seed: int = 0
+    results_dir: Path,
+    *,
+    profile: str,
+    trials: int,
+    proposals: int,
+    draws: int,
+    systems: tuple[str, ...] = SYSTEMS,
+    seed: int = 0,
 ) -> tuple[list[ReferenceSummary], list[MethodDistance]]:
     """The references of the study's trials and every method's distance to them; a
     method is any folder under ``results_dir/profile`` with saved samples or
@@ -144,40 +164,54 @@ def run_study(
     methods = sorted(p.name for p in (Path(results_dir) / profile).iterdir() if p.is_dir())
     summaries: list[ReferenceSummary] = []
     distances: list[MethodDistance] = []
-    for split in ("id", "ood"):
-        ts = load_test_set(SYSTEM, split)
-        for trial in study_trials(split, trials):
-            ref = _cached_reference(ts, trial, proposals, draws, seed)
-            again = _cached_reference(ts, trial, proposals, draws, seed + 1)
-            at_truth = forward(
-                ts.system,
-                ts.states[trial][None, 0],
-                ts.params[trial][None],
-                steps=ts.states.shape[1],
-                dt=float(ts.times[1] - ts.times[0]),
-                substeps=SUBSTEPS,
-            )[0]
-            summaries.append(
-                ReferenceSummary(
-                    split=split,
-                    trial=trial,
-                    regime=regime_of(SYSTEM, split, trial),
-                    ess=ref.ess,
-                    proposals=proposals,
-                    rounds=ref.rounds,
-                    converged=min(ref.ess, again.ess) >= MIN_ESS,
-                    floor=energy_distance(ref.states, again.states),
-                    spread=float(np.mean(ref.states.std(axis=0, ddof=1))),
-                    forward_error=float(np.max(np.abs(at_truth - ts.states[trial]))),
-                    posterior_mean_point=energy_distance(ref.states.mean(axis=0)[None], ref.states),
-                )
-            )
-            if not summaries[-1].converged:
-                continue
-            for method in methods:
-                found = _method_draws(results_dir, profile, method, split, trial, ts)
-                if found is None:
+    for system in systems:
+        for split in ("id", "ood"):
+            ts = load_test_set(system, split)
+            for trial in study_trials(system, split, trials):
+                summary, ref = _summary(ts, trial, proposals, draws, seed)
+                summaries.append(summary)
+                if not summary.converged:
                     continue
-                distance = energy_distance(found, ref.states) if np.isfinite(found).all() else float("nan")
-                distances.append(MethodDistance(method, split, trial, len(found), distance))
+                for method in methods:
+                    found = _method_draws(results_dir, profile, method, trial, ts)
+                    if found is None:
+                        continue
+                    distance = (
+                        energy_distance(found, ref.states) if np.isfinite(found).all() else float("nan")
+                    )
+                    distances.append(MethodDistance(method, system, split, trial, len(found), distance))
     return summaries, distances
+
+
+def _summary(
+    ts: TestSet, trial: int, proposals: int, draws: int, seed: int
+) -> tuple[ReferenceSummary, ReferencePosterior]:
+    """One trial's two references (seeds ``seed`` and ``seed + 1``) and what they say of
+    themselves; the first is the one the methods are scored against."""
+    ref = _cached_reference(ts, trial, proposals, draws, seed)
+    again = _cached_reference(ts, trial, proposals, draws, seed + 1)
+    system = ts.system.name
+    at_truth = forward(
+        ts.system,
+        ts.states[trial][None, 0],
+        ts.params[trial][None],
+        steps=ts.states.shape[1],
+        dt=float(ts.times[1] - ts.times[0]),
+        substeps=SUBSTEPS,
+    )[0]
+    summary = ReferenceSummary(
+        system=system,
+        split=ts.split,
+        trial=trial,
+        regime=load_regimes()[(system, ts.split, trial)].label,
+        stretch=stretch_decades(system, ts.split, trial, ts),
+        ess=ref.ess,
+        proposals=proposals,
+        rounds=ref.rounds,
+        converged=min(ref.ess, again.ess) >= MIN_ESS,
+        floor=energy_distance(ref.states, again.states),
+        spread=float(np.mean(ref.states.std(axis=0, ddof=1))),
+        forward_error=float(np.max(np.abs(at_truth - ts.states[trial]))),
+        posterior_mean_point=energy_distance(ref.states.mean(axis=0)[None], ref.states),
+    )
+    return summary, ref

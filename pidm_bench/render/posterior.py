@@ -1,6 +1,6 @@
 """The reference-posterior page (``posterior_reference``.md, .tex, .html and the raw
-per-trial distances as .json): every method's energy distance to the exact Lorenz-63
-posterior on the study's trials (computed by ``pidm_bench.execution.posterior_study``, which
+per-trial distances as .json): every method's energy distance to the exact posterior on
+the study's Lorenz-63 and Rossler trials (computed by ``pidm_bench.execution.posterior_study``, which
 fills the two row types defined here), beside what the references say of themselves
 (effective sample size, the floor between two independent references, the forward map's
 error)."""
@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 
 from pidm_bench.render.formats import Section, fmt, mean_std, write_document
+from pidm_bench.systems import get_system
 
 
 @dataclass(frozen=True)
@@ -24,11 +25,14 @@ class ReferenceSummary:
     per-entry std, the forward map's largest error at the truth, and the distance of a
     point at the posterior mean (the best a point estimate can do, near
     E|B - B'| / 2). ``converged``: both draws reached the study's least ESS (only those
-    trials score the methods); ``rounds`` the proposals the first draw took."""
+    trials score the methods); ``rounds`` the proposals the first draw took; ``stretch``
+    the powers of ten the trial's flow stretches an error in x0 by over its window."""
 
+    system: str
     split: str
     trial: int
     regime: str
+    stretch: float
     ess: float
     proposals: int
     rounds: int
@@ -44,6 +48,7 @@ class MethodDistance:
     """One method's energy distance to one trial's reference; ``members`` 1 for a point."""
 
     method: str
+    system: str
     split: str
     trial: int
     members: int
@@ -114,15 +119,19 @@ def write_posterior_page(
     distances: list[MethodDistance],
     *,
     min_ess: int,
+    max_stretch: float,
     command: str,
 ) -> list[Path]:
     """The page and its raw distances; ``min_ess`` the ESS a reference needed to score the
-    methods, ``command`` what made them (both shown on the page)."""
+    methods, ``max_stretch`` the trials' stretch bound, ``command`` what made them (all
+    shown on the page)."""
     references = [
         [
+            get_system(s.system).title,
             s.split,
             str(s.trial),
             s.regime,
+            f"{s.stretch:.1f}",
             f"{s.ess:.0f} of {s.proposals} ({100 * s.ess / s.proposals:.0f}%)"
             + (f", round {s.rounds}" if s.rounds > 1 else ""),
             "yes" if s.converged else "no: not scored",
@@ -133,16 +142,19 @@ def write_posterior_page(
         ]
         for s in summaries
     ]
+    systems = list(dict.fromkeys(s.system for s in summaries))
     sections = [
         Section(
-            key="distances",
-            title="Energy distance to the reference posterior",
+            key=f"distances-{system}",
+            title=f"Energy distance to the reference posterior: {get_system(system).title}",
             headers=["method", "scored by", "trials", "mean ± std", "median", "ID mean", "OOD mean"],
-            rows=_distance_rows(summaries, distances),
+            rows=_distance_rows(
+                [s for s in summaries if s.system == system], [d for d in distances if d.system == system]
+            ),
             intro=(
                 "Each method's samples (or its point estimate, as one member) on each study trial against "
                 "the exact posterior's draws: energy distance 2 E|A - B| - E|A - A'| - E|B - B'|, |.| the "
-                "root mean square over the trajectory's 1000 x 3 entries (state units, like the RMSE). "
+                "root mean square over the trajectory's 1000 x D entries (state units, like the RMSE). "
                 "0 is the posterior itself; lower is closer."
             ),
             notes=[
@@ -152,14 +164,19 @@ def write_posterior_page(
                 "references themselves are from converged (the resolution of this table).",
                 "A method short of the trial count lost trials (failed or non-finite) and is ranked last.",
             ],
-        ),
+        )
+        for system in systems
+    ]
+    sections.append(
         Section(
             key="references",
             title="The references",
             headers=[
+                "system",
                 "split",
                 "trial",
                 "regime",
+                "stretch (decades)",
                 "ESS",
                 "scored",
                 "floor",
@@ -172,8 +189,11 @@ def write_posterior_page(
                 "The exact strong-constraint posterior over the initial state and the parameters (flat "
                 "prior on x0, uniform on the split's parameter box), by importance sampling from a "
                 "Student-t at its Laplace approximation (pidm_bench.science.reference_posterior). Only "
-                "trials that are not chaotic by their own Lyapunov spectrum: over 50 time units of a "
-                "chaotic Lorenz-63 orbit the posterior of x0 is narrower than float64 resolves."
+                f"trials whose flow stretches an error in x0 by at most {max_stretch:g} powers of ten "
+                "over the window (exp(lambda_1 t_L), the trial's own largest exponent): every Rossler "
+                "trial, and the Lorenz-63 trials that are not chaotic; over 50 time units a chaotic "
+                "Lorenz-63 orbit stretches by about 22, and the posterior of x0 is narrower than float64 "
+                "resolves."
             ),
             notes=[
                 f"ESS: the proposals' effective sample size (Kish), after the rounds that moved a poor "
@@ -184,9 +204,9 @@ def write_posterior_page(
                 "frozen truth, largest absolute difference.",
                 f"Made by: {command}",
             ],
-        ),
-    ]
-    paths = write_document(out_dir, STEM, "Distance to the reference posterior (Lorenz-63)", sections)
+        )
+    )
+    paths = write_document(out_dir, STEM, "Distance to the reference posterior", sections)
     raw = out_dir / f"{STEM}.json"
     raw.write_text(
         json.dumps(
