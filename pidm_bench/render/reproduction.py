@@ -420,7 +420,8 @@ def write_reproduction(
         ],
         f"The verdict's {len(claims)} rows: the paper's quantitative and comparative claims, what "
         "its learned prior adds over 4D-Var, what its physics adds over score-based data assimilation "
-        "(SDA), whether its samples are calibrated (the probabilistic sweep), and its claims about stiff "
+        "(SDA), whether its samples are calibrated (the probabilistic sweep), which method has the best CRPS "
+        "where none is handed the truth, and its claims about stiff "
         "and hyperchaotic systems asked again on systems where those premises hold, tested on our "
         "frozen, paired trials. " + tally_text(claims) + ".",
     )
