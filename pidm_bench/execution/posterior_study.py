@@ -38,6 +38,7 @@ from pidm_bench.science.reference_posterior import (
     ReferencePosterior,
     energy_distance,
     forward,
+    mean_pairwise_distance,
     posterior_mode,
     reference_posterior,
 )
@@ -172,13 +173,13 @@ def run_study(
                 summaries.append(summary)
                 if not summary.converged:
                     continue
+                spread = mean_pairwise_distance(ref.states)  # once per reference, not per method
                 for method in methods:
                     found = _method_draws(results_dir, profile, method, trial, ts)
                     if found is None:
                         continue
-                    distance = (
-                        energy_distance(found, ref.states) if np.isfinite(found).all() else float("nan")
-                    )
+                    finite = np.isfinite(found).all()
+                    distance = energy_distance(found, ref.states, b_within=spread) if finite else float("nan")
                     distances.append(MethodDistance(method, system, split, trial, len(found), distance))
     return summaries, distances
 

@@ -213,20 +213,24 @@ def reference_posterior(
     return ReferencePosterior(states, z[:, d:], mode, cov, ess, proposals, round_)
 
 
-def energy_distance(a: np.ndarray, b: np.ndarray) -> float:
+def mean_pairwise_distance(x: np.ndarray) -> float:
+    """E|X - X'| over the distinct pairs of the trajectories ``x`` (n, L, D), |.| the root
+    mean square over the L x D entries; 0 for one trajectory."""
+    flat = np.asarray(x, dtype=float).reshape(len(x), -1)
+    n = len(flat)
+    return 0.0 if n < 2 else float(cdist(flat, flat).sum() / (n * (n - 1)) / np.sqrt(flat.shape[1]))
+
+
+def energy_distance(a: np.ndarray, b: np.ndarray, *, b_within: float | None = None) -> float:
     """The energy distance 2 E|A - B| - E|A - A'| - E|B - B'| between two sets of
     trajectories ``a`` (n, L, D) and ``b`` (m, L, D), each trajectory one point, |.| the
     root mean square over its L x D entries (so it is in the state's units, like the RMSE).
     The within-set means are over distinct pairs (unbiased); one trajectory (a point
     estimate) has no within term. Zero when both sets come from one distribution; a point
-    mass at the posterior mean scores the posterior's E|B - B'| / 2 or more."""
+    mass at the posterior mean scores the posterior's E|B - B'| / 2 or more. ``b_within``:
+    ``mean_pairwise_distance(b)`` where already known (one reference, many methods)."""
     flat_a = np.asarray(a, dtype=float).reshape(len(a), -1)
     flat_b = np.asarray(b, dtype=float).reshape(len(b), -1)
-    scale = np.sqrt(flat_a.shape[1])
-
-    def within(x: np.ndarray) -> float:
-        n = len(x)
-        return 0.0 if n < 2 else float(cdist(x, x).sum() / (n * (n - 1)))
-
-    between = float(cdist(flat_a, flat_b).mean())
-    return (2.0 * between - within(flat_a) - within(flat_b)) / scale
+    between = float(cdist(flat_a, flat_b).mean()) / np.sqrt(flat_a.shape[1])
+    within_b = mean_pairwise_distance(b) if b_within is None else b_within
+    return 2.0 * between - mean_pairwise_distance(a) - within_b
