@@ -125,3 +125,16 @@ def test_a_lost_ensemble_scores_nan_and_counts_no_ranks():
         out = pb.ensemble_scores(samples, x, np.zeros(20, dtype=bool))
     assert np.isnan(out["crps"]) and np.isnan(out["coverage_90"]) and np.isnan(out["spread_skill"])
     assert out["rank_histogram"] is None and out["crps_kind"] == pb.ENSEMBLE
+
+
+def test_the_fewest_members_that_can_reach_a_nominal_coverage():
+    """S exchangeable draws of the truth's own law cover it at the nominal level from
+    ``nominal_from`` members on (3 for 50%, 19 for 90%); with fewer the interval is clipped to
+    the extreme members and covers (S - 1) / (S + 1), less than nominal."""
+    rng = np.random.default_rng(0)
+    for level, fewest in ((0.5, 3), (0.9, 19)):
+        assert pb.nominal_from(level) == fewest
+        for members, expected in ((fewest, level), (fewest - 1, (fewest - 2) / fewest)):
+            draws = rng.standard_normal((members, 20000, 1))
+            truth = rng.standard_normal((20000, 1))
+            assert pb.coverage(draws, truth, level) == pytest.approx(expected, abs=0.01)

@@ -249,6 +249,14 @@ def test_coverage_page_gives_each_sampling_method_its_coverage_with_a_ci(smoke_r
     value, low, high = (float(x) for x in cell.replace("[", "").replace("]", "").replace(",", "").split())
     assert value == pytest.approx(mean, abs=5e-4) and low <= value <= high
     assert by["enkf"]["coverage 90% [95% CI]"] == "—" and by["enkf"]["trials"] == "3"
+    # csdi draws 3 samples at the smoke profile, the fewest whose 50% interval can reach 0.5;
+    # with 2 (csdi's cpu profile) the cell is empty, not a coverage that cannot be nominal
+    assert by["csdi"]["coverage 50% [95% CI]"] != "—"
+    two = copy.deepcopy([r for r in records if r["method"] == "csdi"])
+    for r in two:
+        r["metrics"]["crps_members"] = 2
+    _, (row,) = coverage_rows(two)
+    assert row[4] == "—" and row[2] == "2"
     write_probabilistic_tables(records, tmp_path)
     assert "| enkf " in (tmp_path / "leaderboard_coverage.md").read_text()
 

@@ -20,7 +20,7 @@ from pidm_bench.core.kinds import FAILED
 from pidm_bench.render.formats import MISSING, fmt, mean_std, write_table
 from pidm_bench.render.leaderboard import CONDITIONS, ORACLE_MARK
 from pidm_bench.science.metrics import PAPER_NAN_SCORE, paper_score
-from pidm_bench.science.probabilistic import ENSEMBLE, POINT
+from pidm_bench.science.probabilistic import CENTRAL_INTERVALS, ENSEMBLE, POINT, nominal_from
 from pidm_bench.science.statistics import summarise
 from pidm_bench.store.results import Records, latest, load_records, records_frame
 from pidm_bench.systems import SYSTEM_NAMES
@@ -104,8 +104,13 @@ def probabilistic_stats(records: list[dict]) -> pd.DataFrame:
                 "crps_mean": float(score.mean()),
                 "crps_std": float(score.std(ddof=1)) if len(score) > 1 else float("nan"),
                 "spread_skill": _pooled_spread_skill(ensemble),
-                "coverage_50": _mean(ensemble, "m.coverage_50"),
-                "coverage_90": _mean(ensemble, "m.coverage_90"),
+                **{
+                    f"coverage_{round(100 * level)}": _mean(
+                        ensemble[ensemble["m.crps_members"] >= nominal_from(level)],
+                        f"m.coverage_{round(100 * level)}",
+                    )
+                    for level in CENTRAL_INTERVALS
+                },
             }
         )
     stats = pd.DataFrame(rows)
@@ -224,7 +229,8 @@ def rank_histogram_rows(records: list[dict]) -> tuple[list[str], list[list[str]]
 COVERAGE_NOTE = (
     "Coverage of the central 50% interval of the members, mean over the trials with its 95% BCa "
     "bootstrap CI: calibrated where the CI holds 0.5, over-confident below it, under-confident above "
-    "(from S >= 3 members; the 90% interval needs S >= 19, so it is shown only where S is that large)."
+    "(shown from S >= 3 members; the 90% interval needs S >= 19: with fewer members the interval "
+    "cannot reach its nominal level, and the cell is empty)."
 )
 
 
@@ -237,7 +243,8 @@ def _coverage_cell(frame: pd.DataFrame, column: str) -> str:
 
 def coverage_rows(records: list[dict]) -> tuple[list[str], list[list[str]]]:
     """One row per sampling method and condition: its members, trials, the coverage of the
-    central 50% (and, from 19 members, 90%) interval with CIs, and the pooled spread-skill."""
+    central 50% and 90% intervals with CIs where the members can reach the nominal level
+    (``nominal_from``: 3 and 19; fewer show as missing), and the pooled spread-skill."""
     frame = latest(records_frame(records))
     headers = [
         "method",
@@ -260,8 +267,12 @@ def coverage_rows(records: list[dict]) -> tuple[list[str], list[list[str]]]:
                 f"{system} {split}",
                 _members(g),
                 str(len(g)),
-                _coverage_cell(g, "m.coverage_50"),
-                _coverage_cell(g, "m.coverage_90") if members >= 19 else MISSING,
+                *[
+                    _coverage_cell(g, f"m.coverage_{round(100 * level)}")
+                    if members >= nominal_from(level)
+                    else MISSING
+                    for level in CENTRAL_INTERVALS
+                ],
                 fmt(_pooled_spread_skill(g), 3),
             ]
         )

@@ -31,6 +31,7 @@ entries, in physical units, no burn-in; the CRPS also over the unobserved time s
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -42,6 +43,13 @@ from pidm_bench.science.metrics import rmse
 ENSEMBLE = "ensemble"
 POINT = "point"
 CENTRAL_INTERVALS = (0.5, 0.9)
+
+
+def nominal_from(level: float) -> int:
+    """The fewest members whose central ``level`` interval can reach its nominal coverage:
+    the Weibull positions p (S + 1) must lie within 1..S, p = (1 - level) / 2 (3 for 50%,
+    19 for 90%)."""
+    return math.ceil(2.0 / (1.0 - level) - 1e-9) - 1
 
 
 def crps_entries(samples: np.ndarray, x: np.ndarray) -> np.ndarray:
