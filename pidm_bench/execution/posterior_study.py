@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Callable
 from dataclasses import asdict
 from functools import cache
 from pathlib import Path
@@ -43,7 +44,7 @@ from pidm_bench.science.reference_posterior import (
     reference_posterior,
 )
 from pidm_bench.store.reconstructions import (
-    read_reconstructions,
+    read_reconstruction,
     read_samples,
     reconstructions_dir,
     samples_dir,
@@ -85,8 +86,17 @@ def study_trials(system: str, split: str, trials: int) -> list[int]:
     return [i for i in range(trials) if stretch_decades(system, split, i, ts) <= MAX_STRETCH_DECADES]
 
 
-def _cached_reference(ts: TestSet, trial: int, proposals: int, draws: int, seed: int) -> ReferencePosterior:
-    """The reference of one trial for one seed, from the cache where it was drawn before."""
+def _cached_reference(
+    ts: TestSet,
+    trial: int,
+    *,
+    proposals: int,
+    draws: int,
+    seed: int,
+    find_mode: Callable[[], tuple[np.ndarray, np.ndarray]],
+) -> ReferencePosterior:
+    """The reference of one trial for one seed, from the cache where it was drawn before;
+    ``find_mode`` gives the mode and Laplace covariance where it must be drawn."""
     key = hashlib.sha256(
         json.dumps([ts.sha256, trial, proposals, draws, seed, SUBSTEPS]).encode()
     ).hexdigest()
@@ -103,7 +113,7 @@ def _cached_reference(ts: TestSet, trial: int, proposals: int, draws: int, seed:
             proposals,
             int(data["rounds"]),
         )
-    mode, cov = _mode(name, ts.split, trial)
+    mode, cov = find_mode()
     ref = reference_posterior(
         ts.system,
         observations_of(ts, trial),
@@ -126,15 +136,6 @@ def _cached_reference(ts: TestSet, trial: int, proposals: int, draws: int, seed:
     return ref
 
 
-@cache
-def _mode(system: str, split: str, trial: int) -> tuple[np.ndarray, np.ndarray]:
-    """The mode and Laplace covariance of one trial, searched once for both seeds, from the
-    truth (the judge's side: the truth lies in the posterior's typical set)."""
-    ts = load_test_set(system, split)
-    truth = np.concatenate([ts.states[trial][0], ts.params[trial]])
-    return posterior_mode(ts.system, observations_of(ts, trial), start=truth, substeps=SUBSTEPS)
-
-
 def _method_draws(results_dir: Path, profile: str, method: str, trial: int, ts: TestSet) -> np.ndarray | None:
     """A method's samples (S, L, D) for one trial of ``ts``, or its point reconstruction as
     one member, or None where the run saved neither (or the trial failed)."""
@@ -142,11 +143,8 @@ def _method_draws(results_dir: Path, profile: str, method: str, trial: int, ts: 
     samples = read_samples(samples_dir(records), trial, ts.system)
     if samples is not None:
         return samples
-    frame = read_reconstructions(reconstructions_dir(records))
-    if frame.empty or trial not in set(frame["trial"]):
-        return None
-    rows = frame[frame["trial"] == trial].sort_values("step")
-    return rows[list(ts.system.state_names)].to_numpy(dtype=float)[None]
+    point = read_reconstruction(reconstructions_dir(records), trial, ts.system)
+    return None if point is None else point[None]
 
 
 def run_study(
@@ -169,11 +167,10 @@ def run_study(
         for split in ("id", "ood"):
             ts = load_test_set(system, split)
             for trial in study_trials(system, split, trials):
-                summary, ref = _summary(ts, trial, proposals, draws, seed)
+                summary, ref, spread = _summary(ts, trial, proposals, draws, seed)
                 summaries.append(summary)
                 if not summary.converged:
                     continue
-                spread = mean_pairwise_distance(ref.states)  # once per reference, not per method
                 for method in methods:
                     found = _method_draws(results_dir, profile, method, trial, ts)
                     if found is None:
@@ -186,11 +183,21 @@ def run_study(
 
 def _summary(
     ts: TestSet, trial: int, proposals: int, draws: int, seed: int
-) -> tuple[ReferenceSummary, ReferencePosterior]:
-    """One trial's two references (seeds ``seed`` and ``seed + 1``) and what they say of
-    themselves; the first is the one the methods are scored against."""
-    ref = _cached_reference(ts, trial, proposals, draws, seed)
-    again = _cached_reference(ts, trial, proposals, draws, seed + 1)
+) -> tuple[ReferenceSummary, ReferencePosterior, float]:
+    """One trial's two references (seeds ``seed`` and ``seed + 1``), what they say of
+    themselves, and the first one's mean pairwise distance; the first is the one the
+    methods are scored against."""
+    truth = np.concatenate([ts.states[trial][0], ts.params[trial]])
+    # searched at most once for both seeds, from the truth (the judge's side: the truth lies
+    # in the posterior's typical set), and not at all where both are cached
+    find_mode = cache(
+        lambda: posterior_mode(ts.system, observations_of(ts, trial), start=truth, substeps=SUBSTEPS)
+    )
+    ref, again = (
+        _cached_reference(ts, trial, proposals=proposals, draws=draws, seed=s, find_mode=find_mode)
+        for s in (seed, seed + 1)
+    )
+    spread = mean_pairwise_distance(ref.states)  # once per reference: every distance to it needs it
     system = ts.system.name
     at_truth = forward(
         ts.system,
@@ -210,9 +217,9 @@ def _summary(
         proposals=proposals,
         rounds=ref.rounds,
         converged=min(ref.ess, again.ess) >= MIN_ESS,
-        floor=energy_distance(ref.states, again.states),
+        floor=energy_distance(again.states, ref.states, b_within=spread),
         spread=float(np.mean(ref.states.std(axis=0, ddof=1))),
         forward_error=float(np.max(np.abs(at_truth - ts.states[trial]))),
-        posterior_mean_point=energy_distance(ref.states.mean(axis=0)[None], ref.states),
+        posterior_mean_point=energy_distance(ref.states.mean(axis=0)[None], ref.states, b_within=spread),
     )
-    return summary, ref
+    return summary, ref, spread

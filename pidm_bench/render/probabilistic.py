@@ -20,7 +20,7 @@ from pidm_bench.core.kinds import FAILED
 from pidm_bench.render.formats import MISSING, fmt, mean_std, write_table
 from pidm_bench.render.leaderboard import CONDITIONS, ORACLE_MARK
 from pidm_bench.science.metrics import PAPER_NAN_SCORE, paper_score
-from pidm_bench.science.probabilistic import CENTRAL_INTERVALS, ENSEMBLE, POINT, nominal_from
+from pidm_bench.science.probabilistic import CENTRAL_INTERVALS, ENSEMBLE, POINT, coverage_key, nominal_from
 from pidm_bench.science.statistics import summarise
 from pidm_bench.store.results import Records, latest, load_records, records_frame
 from pidm_bench.systems import SYSTEM_NAMES
@@ -105,9 +105,9 @@ def probabilistic_stats(records: list[dict]) -> pd.DataFrame:
                 "crps_std": float(score.std(ddof=1)) if len(score) > 1 else float("nan"),
                 "spread_skill": _pooled_spread_skill(ensemble),
                 **{
-                    f"coverage_{round(100 * level)}": _mean(
+                    coverage_key(level): _mean(
                         ensemble[ensemble["m.crps_members"] >= nominal_from(level)],
-                        f"m.coverage_{round(100 * level)}",
+                        f"m.{coverage_key(level)}",
                     )
                     for level in CENTRAL_INTERVALS
                 },
@@ -268,7 +268,7 @@ def coverage_rows(records: list[dict]) -> tuple[list[str], list[list[str]]]:
                 _members(g),
                 str(len(g)),
                 *[
-                    _coverage_cell(g, f"m.coverage_{round(100 * level)}")
+                    _coverage_cell(g, f"m.{coverage_key(level)}")
                     if members >= nominal_from(level)
                     else MISSING
                     for level in CENTRAL_INTERVALS

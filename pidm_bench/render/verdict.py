@@ -69,6 +69,7 @@ from pidm_bench.render.grading import (
     outcome,
 )
 from pidm_bench.render.probabilistic import crps_scores
+from pidm_bench.science.probabilistic import coverage_key
 from pidm_bench.science.statistics import (
     ddof1_std,
     equivalence_from_summary,
@@ -338,7 +339,8 @@ def evidence_coverage(t: Coverage, spec: ClaimSpec, data: Inputs) -> tuple[Evide
     """Coverage of the central ``level``% interval against its nominal value, per condition
     of the probabilistic sweep: the mean over trials with its BCa CI, both over the nominal
     (a Band: within 1 +- margin holds, a CI that excludes the nominal contradicts)."""
-    nominal, column = t.level / 100, f"m.coverage_{t.level}"
+    nominal = t.level / 100
+    column = f"m.{coverage_key(nominal)}"
     frame = data.samples
     units: list[Band] = []
     texts: list[str] = []

@@ -45,6 +45,11 @@ POINT = "point"
 CENTRAL_INTERVALS = (0.5, 0.9)
 
 
+def coverage_key(level: float) -> str:
+    """The metric a central ``level`` interval's coverage is recorded under (``coverage_50``)."""
+    return f"coverage_{round(100 * level)}"
+
+
 def nominal_from(level: float) -> int:
     """The fewest members whose central ``level`` interval can reach its nominal coverage:
     the Weibull positions p (S + 1) must lie within 1..S, p = (1 - level) / 2 (3 for 50%,
@@ -105,7 +110,7 @@ def ensemble_scores(samples: np.ndarray, x: np.ndarray, mask: np.ndarray) -> dic
         "crps": float(np.mean(crps)),
         "crps_unobserved": float(np.mean(crps[~mask])),
     }
-    coverages = [f"coverage_{round(100 * level)}" for level in CENTRAL_INTERVALS]
+    coverages = [coverage_key(level) for level in CENTRAL_INTERVALS]
     if not np.isfinite(members).all():  # a lost ensemble: NaN scores, no ranks to count
         spreads = ("spread_skill", "ensemble_spread", "ensemble_mean_rmse")
         return {**out, **dict.fromkeys((*spreads, *coverages), float("nan")), "rank_histogram": None}
@@ -132,6 +137,6 @@ def point_scores(x_hat: np.ndarray, x: np.ndarray, mask: np.ndarray) -> dict[str
         "spread_skill": None,
         "ensemble_spread": None,
         "ensemble_mean_rmse": None,
-        **{f"coverage_{round(100 * level)}": None for level in CENTRAL_INTERVALS},
+        **dict.fromkeys(map(coverage_key, CENTRAL_INTERVALS)),
         "rank_histogram": None,
     }

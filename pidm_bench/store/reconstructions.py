@@ -43,12 +43,17 @@ def save_reconstruction(
     if params is not None:
         for j, name in enumerate(system.param_names):
             columns[f"param_{name}"] = np.full(len(times), float(params[j]))
-    return _atomic_parquet(pd.DataFrame(columns), folder / f"trial-{trial:04d}.parquet")
+    return _atomic_parquet(pd.DataFrame(columns), _trial_file(folder, trial))
 
 
 def samples_dir(results_path: Path) -> Path:
     """The folder of a condition's saved samples, beside its records file."""
     return results_path.with_suffix(".samples")
+
+
+def _trial_file(folder: Path, trial: int) -> Path:
+    """One trial's file in a reconstructions or samples folder."""
+    return Path(folder) / f"trial-{trial:04d}.parquet"
 
 
 def _atomic_parquet(frame: pd.DataFrame, path: Path) -> Path:
@@ -68,18 +73,27 @@ def save_samples(folder: Path, trial: int, system: System, samples: np.ndarray) 
     }
     for c, name in enumerate(system.state_names):
         columns[name] = np.asarray(samples[:, :, c], dtype=np.float32).ravel()
-    return _atomic_parquet(pd.DataFrame(columns), folder / f"trial-{trial:04d}.parquet")
+    return _atomic_parquet(pd.DataFrame(columns), _trial_file(folder, trial))
 
 
 def read_samples(folder: Path, trial: int, system: System) -> np.ndarray | None:
     """One trial's saved samples (S, L, D) as float64, or None where none were saved."""
-    path = Path(folder) / f"trial-{trial:04d}.parquet"
+    path = _trial_file(folder, trial)
     if not path.is_file():
         return None
     frame = pd.read_parquet(path).sort_values(["member", "step"])
     n, length = frame["member"].nunique(), frame["step"].nunique()
     values = frame[list(system.state_names)].to_numpy(dtype=float)
     return values.reshape(n, length, len(system.state_names))
+
+
+def read_reconstruction(folder: Path, trial: int, system: System) -> np.ndarray | None:
+    """One trial's saved reconstruction (L, D), or None where none was saved."""
+    path = _trial_file(folder, trial)
+    if not path.is_file():
+        return None
+    frame = pd.read_parquet(path).sort_values("step")
+    return frame[list(system.state_names)].to_numpy(dtype=float)
 
 
 def read_reconstructions(folder: Path) -> pd.DataFrame:
